@@ -1201,6 +1201,8 @@ def analysis_figures(analysis: Analysis, out_dir) -> list[tuple[str, Path]]:
     along the tool axis, the covering densities (first half loop and periodic), the (U1, U2) density,
     and, with the contact model, the removal map and the tool wear profile.
     """
+    from .report import PNG_OPTIONS, fixed_layout
+
     plt = _plt()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1210,10 +1212,10 @@ def analysis_figures(analysis: Analysis, out_dir) -> list[tuple[str, Path]]:
     mm = 1e3
     figs = []
 
-    def save(fig, key, title):
+    def save(fig, key, title, **margins):
         path = out_dir / f"{name}-{key}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        fixed_layout(fig, **{"left": 0.7, "right": 0.2, "top": 0.4, "bottom": 0.55, **margins})
+        fig.savefig(path, dpi=110, pil_kwargs=PNG_OPTIONS)
         plt.close(fig)
         figs.append((title, path))
 
@@ -1266,7 +1268,7 @@ def analysis_figures(analysis: Analysis, out_dir) -> list[tuple[str, Path]]:
     for x in axs:
         x.legend(fontsize=8)
     fig.suptitle(name)
-    save(fig, "covering", "covering density")
+    save(fig, "covering", "covering density", top=0.6, wspace=0.8)
 
     # (U1, U2) density
     fig, ax = plt.subplots(figsize=(9, 3.5))
@@ -1274,7 +1276,7 @@ def analysis_figures(analysis: Analysis, out_dir) -> list[tuple[str, Path]]:
     fig.colorbar(im, ax=ax, label="density [1/mm²]")
     ax.set(xlabel="U1 [mm]", ylabel="U2 [mm]",
            title=f"{name}: time density in the pattern plane, pass {kin.cover_pass}, steady loops")
-    save(fig, "covering2d", "covering in the pattern plane")
+    save(fig, "covering2d", "covering in the pattern plane", right=0.1)
 
     cm = analysis.contact
     if cm is not None:
@@ -1289,7 +1291,7 @@ def analysis_figures(analysis: Analysis, out_dir) -> list[tuple[str, Path]]:
         ax.set(xlabel="along the carrier a, part frame [mm]", ylabel="across the carrier b, part frame [mm]",
                title=f"{name}: removal map, CV {cm.metrics['removal_cv']:.3f}, "
                      f"stripes min/mean {cm.metrics['stripe_ratio']:.2f} (white: steady region)")
-        save(fig, "removal", "removal map")
+        save(fig, "removal", "removal map", right=0.1)
 
         fig, ax = plt.subplots(figsize=(7, 4))
         te = cm.tool_edges

@@ -42,6 +42,7 @@ class Carrier:
     s_table: np.ndarray  # (N,) arc length at w_table
     w_table: np.ndarray  # (N,)
     length: float  # [m]
+    speed_table: np.ndarray  # (N,) ds/dw at w_table
 
     def arc_length(self, w: np.ndarray) -> np.ndarray:
         """Arc length [m] from the start to spline parameter ``w`` (8-point Gauss per table cell)."""
@@ -54,13 +55,23 @@ class Carrier:
         return self.s_table[i] + half * (speed @ _GL_W)
 
     def w_of_s(self, s: np.ndarray) -> np.ndarray:
-        """Spline parameter at arc length ``s`` [m] (table guess, then Newton to 1e-12 m)."""
+        """Spline parameter at arc length ``s`` [m].
+
+        A cubic Hermite guess on the arc-length table (``dw/ds = 1/speed`` at its nodes; error
+        of order cell^4 * curvature^2, ~1e-9 m), then one Newton step, which squares that error.
+        """
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        w = np.interp(s, self.s_table, self.w_table)
-        for _ in range(4):
-            speed = np.linalg.norm(self.spline(w, 1), axis=-1)
-            w = np.clip(w - (self.arc_length(w) - s) / speed, self.knots[0], self.knots[-1])
-        return w
+        st, wt = self.s_table, self.w_table
+        i = np.clip(np.searchsorted(st, s, side="right") - 1, 0, len(st) - 2)
+        hs = st[i + 1] - st[i]
+        x = (s - st[i]) / np.where(hs > 0, hs, 1.0)
+        d0, d1 = hs / self.speed_table[i], hs / self.speed_table[i + 1]
+        x2, x3 = x * x, x * x * x
+        w = ((2 * x3 - 3 * x2 + 1) * wt[i] + (x3 - 2 * x2 + x) * d0 + (3 * x2 - 2 * x3) * wt[i + 1]
+             + (x3 - x2) * d1)
+        w = np.clip(w, self.knots[0], self.knots[-1])
+        speed = np.linalg.norm(self.spline(w, 1), axis=-1)
+        return np.clip(w - (self.arc_length(w) - s) / speed, self.knots[0], self.knots[-1])
 
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Point (n, 3) [m], unit tangent, blended unit tool axis and unit normal at arc length ``s``."""
@@ -102,7 +113,8 @@ def smooth(raw: CarrierPoints, normals: np.ndarray, table_per_knot: int = 4) -> 
     x = a[:, None] + 0.5 * (b - a)[:, None] * (_GL_X + 1)
     seg = 0.5 * (b - a) * (np.linalg.norm(spline(x, 1), axis=-1) @ _GL_W)
     st = np.concatenate([[0.0], np.cumsum(seg)])
-    return Carrier(P, V, Nrm, w, spline, nspline, st, wt, float(st[-1]))
+    speed = np.linalg.norm(spline(wt, 1), axis=-1)
+    return Carrier(P, V, Nrm, w, spline, nspline, st, wt, float(st[-1]), speed)
 
 
 # ------------------------------------------------------------------ imports

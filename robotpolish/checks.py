@@ -256,7 +256,7 @@ def _reference(cell, toolpath, only=None):
     geoms, chosen = None, None
     only = range(len(toolpath.passes)) if only is None else only
     try:
-        from .patterns import corner_halfwidth
+        from .patterns import corner_halfwidth, pattern_uv
         from .plan import AUTO_CORNERS
         from .toolpath import pass_geometries
 
@@ -264,12 +264,22 @@ def _reference(cell, toolpath, only=None):
         cands = list(AUTO_CORNERS)
         if cell.pattern.corner_radius:
             cands.insert(0, corner_halfwidth(cell.pattern.corner_radius, cell.pattern.R))
+        # a pattern without corners (the trochoid) is the same at every rounding: then every 8th
+        # sample (and the last) tells whether the continuous toolpath reproduces the samples
+        uu = np.linspace(0.0, 1.0, 257)
+        shapes = [np.concatenate(pattern_uv(cell.pattern.type, uu, cell.pattern.R, cell.pattern.a, c)) for c in cands]
+        stride = 8 if all(np.array_equal(shapes[0], x) for x in shapes[1:]) else 1
+
+        def sub(p):
+            return np.unique(np.r_[np.arange(0, len(p), stride), len(p) - 1])
+
         if len(base) == len(toolpath.passes):
             for ci, c in enumerate(cands):
                 gs = [replace(g, corner=c) for g in base]
                 pairs = [(gs[i], toolpath.passes[i]) for i in only]
                 if all(_sample_count(g, toolpath.samples_per_loop) == len(p) for g, p in pairs) and \
-                        all(np.abs(g.evaluate(p.u)["positions"] - p.positions).max() < 1e-9 for g, p in pairs):
+                        all(np.abs(g.evaluate(p.u[sub(p)])["positions"] - p.positions[sub(p)]).max() < 1e-9
+                            for g, p in pairs):
                     geoms, chosen = gs, ci
                     break
     except Exception as exc:  # the reference falls back to the samples; never fail the check on it
@@ -1024,7 +1034,8 @@ def _verify_in_workers(pool, cell_model, trajectory, toolpath, program, limits, 
     return reach, lim, col
 
 
-def verify(cell_model, trajectory, toolpath, *, limits, tolerances: Tolerances = Tolerances(), program=None) -> Verification:
+def verify(cell_model, trajectory, toolpath, *, limits, tolerances: Tolerances = Tolerances(), program=None,
+           workers: bool | None = None) -> Verification:
     """Check the exported trajectory: reach (tool poses), limits (and rate), collisions.
 
     Args:
@@ -1037,12 +1048,17 @@ def verify(cell_model, trajectory, toolpath, *, limits, tolerances: Tolerances =
         program: the :class:`robotpolish.timing.TimedProgram` the trajectory came from, if any: its
             segments are re-evaluated densely (>= 1 kHz), its pass splines at the IK waypoints,
             and failures are named by segment. Everything else uses the samples only.
+        workers: run the checks in two worker processes (the same results); default: when the
+            trajectory has ``PARALLEL_MIN_SAMPLES`` samples or more. False when the other core is
+            busy anyway (forking and splitting the work cost ~30 % more CPU).
 
     Returns:
         :class:`Verification`. Nothing raises on a failed check.
     """
     secs = {}
-    pool = _pool() if len(trajectory.t) >= PARALLEL_MIN_SAMPLES else None
+    if workers is None:
+        workers = len(trajectory.t) >= PARALLEL_MIN_SAMPLES
+    pool = _pool() if workers else None
     if pool is not None:
         try:
             reach, lim, col = _verify_in_workers(pool, cell_model, trajectory, toolpath, program, limits, tolerances,

@@ -16,6 +16,7 @@ import numpy as np
 from . import __version__
 from .cell import PATTERN_TYPES, load_cell
 from .errors import RobotpolishError
+from . import parallel
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
@@ -107,11 +108,10 @@ def _progress():
     return stage_progress()
 
 
-def _plan(args):
-    """Load, plan and verify a cell; returns (cell, result, verification, report)."""
-    from .checks import verify
+def _plan_stages(args):
+    """Load the cell, build its model and plan it: (cell, result, t0, progress bar or None)."""
     from .model import build_cell_model
-    from .plan import analyse_result, build_report, check_formats, plan_cell
+    from .plan import check_formats, plan_cell
 
     cell = _load(args)
     t0 = time.perf_counter()
@@ -121,19 +121,41 @@ def _plan(args):
     bar = _progress()
     result = plan_cell(cell, cell_model=cm, progress=bar)
     result.stage_seconds["model"] = t_model
+    return cell, result, t0, bar
+
+
+def _verify(result):
+    from .checks import verify
+
     t = time.perf_counter()
-    if bar:
-        bar("checks and analysis", 0, 2)
-    job = _start_call(analyse_result, result)  # wear and coverage in a second process meanwhile
-    verification = verify(cm, result.trajectory, result.toolpath, limits=result.limits, program=result.program)
+    # the analysis runs in a second process meanwhile: no worker processes for the checks
+    verification = verify(result.cell_model, result.trajectory, result.toolpath, limits=result.limits,
+                          program=result.program, workers=False)
     result.stage_seconds["checks"] = time.perf_counter() - t
+    return verification
+
+
+def _step(bar, stage, done, total, close=False):
     if bar:
-        bar("checks and analysis", 1, 2)
-    analysis = _result(job)
+        bar(stage, done, total)
+        if close:
+            bar.close()
+
+
+def _plan(args):
+    """Load, plan, verify and analyse a cell (the analysis in a second process meanwhile):
+    (cell, result, verification, report, analysis)."""
+    from .plan import analyse_result, build_report
+
+    cell, result, t0, bar = _plan_stages(args)
+    t = time.perf_counter()
+    _step(bar, "checks and analysis", 0, 2)
+    job = parallel.start_call(analyse_result, result)
+    verification = _verify(result)
+    _step(bar, "checks and analysis", 1, 2)
+    analysis = parallel.result(job)
+    _step(bar, "checks and analysis", 2, 2, close=True)
     result.stage_seconds["analysis"] = time.perf_counter() - t  # wall time, overlapping the checks
-    if bar:
-        bar("checks and analysis", 2, 2)
-        bar.close()
     report = build_report(result, verification, analysis)
     report["stage_seconds"]["total"] = time.perf_counter() - t0
     return cell, result, verification, report, analysis
@@ -181,31 +203,59 @@ def _summary(cell, result, report, verification=None) -> list[str]:
     return lines
 
 
+def _limits(result) -> dict:
+    robot, jl = result.cell_model.robot, result.limits
+    return {"lower": robot.lower, "upper": robot.upper, "velocity": jl.velocity, "acceleration": jl.acceleration}
+
+
+def _analyse_and_draw(result, out):
+    """The second process of ``plan``: the analysis, its figures and the joint and rate figures,
+    drawn into ``out``; returns (analysis, analysis figures, standard figures)."""
+    from .analysis import analysis_figures
+    from .plan import analyse_result
+    from .report import standard_figures
+
+    analysis = analyse_result(result)
+    figures = analysis_figures(analysis, out)
+    standard = standard_figures(out, result.trajectory, _limits(result), result.cell.process.loop_time)
+    return analysis, figures, standard
+
+
 def cmd_plan(args, command: str) -> int:
+    """Plan, check, analyse and write. Two processes share the work after the timing: the second
+    one analyses and draws every figure; this one checks, then writes the toolpath, the
+    programs and view.html meanwhile, and report.html and report.json last."""
     import json
 
     from .exporters import ProgramInfo, export_program
     from .exporters.joint_csv import csv_text
     from .exporters.sinumerik import write_program
     from .outputs import output_dir, write_toolpath_csv
+    from .plan import build_report, markers
+    from .report import write_report
     from .toolpath import pass_geometries
+    from .view import write_view_html
 
-    cell, result, verification, report, analysis = _plan(args)
-    ok = report["ok"]
-    export = ok or args.force
-    info = ProgramInfo(cell.name, result.cell_model.robot.name,
-                       f"{cell.pattern.type} R={cell.pattern.R * 1e3:g} mm a={cell.pattern.a * 1e3:g} mm "
-                       f"pitch={cell.pattern.pitch * 1e3:g} mm",
-                       cell.process.loop_time, report["metrics"]["cycle_time_s"], ok, command)
-    written = []
-    report["exported"] = bool(export)
-    report["forced"] = bool(args.force and not ok)
+    cell, result, t0, bar = _plan_stages(args)
+    secs = result.stage_seconds
+    stage = "checks, analysis and outputs"
     with output_dir(args.output) as tmp:
         t = time.perf_counter()
-        # the figures, report.html and view.html in a second process while this one writes the rest
-        html = _start_call(_write_html, tmp, cell, result, verification, report, analysis)
+        _step(bar, stage, 0, 3)
+        job = parallel.start_call(_analyse_and_draw, result, tmp)
+        verification = _verify(result)
+        _step(bar, stage, 1, 3)
+        ok = build_report(result, verification)["ok"]
+        export = ok or args.force
+        cycle_time = result.program.metrics["cycle_time_s"]
+        info = ProgramInfo(cell.name, result.cell_model.robot.name,
+                           f"{cell.pattern.type} R={cell.pattern.R * 1e3:g} mm a={cell.pattern.a * 1e3:g} mm "
+                           f"pitch={cell.pattern.pitch * 1e3:g} mm", cell.process.loop_time, cycle_time, ok, command)
+        t_exp = time.perf_counter()
+        written = []
         write_toolpath_csv(tmp / "toolpath.csv", result.toolpath)
-        (tmp / "joints.csv").write_text(csv_text(result.trajectory))
+        if not (export and "csv" in cell.export.formats):  # else the csv exporter writes it
+            (tmp / "joints.csv").write_text(csv_text(result.trajectory))
         if export:
             for fmt in cell.export.formats:
                 if fmt == "sinumerik":
@@ -219,9 +269,23 @@ def cmd_plan(args, command: str) -> int:
                 else:
                     written += [p.name for p in export_program(fmt, result.trajectory, result.cell_model.robot, info,
                                                                tmp)]
-        report["stage_seconds"]["exports"] = time.perf_counter() - t
-        _result(html)
-        report["stage_seconds"]["html"] = time.perf_counter() - t  # wall time, overlapping the exports
+        secs["exports"] = time.perf_counter() - t_exp
+        t_html = time.perf_counter()
+        write_view_html(tmp / "view.html", result.cell_model, result.trajectory, result.toolpath,
+                        markers=markers(result, verification), title=f"robotpolish: {cell.name}")
+        t_view = time.perf_counter() - t_html
+        _step(bar, stage, 2, 3)
+        analysis, figures, standard = parallel.result(job)
+        _step(bar, stage, 3, 3, close=True)
+        secs["analysis"] = time.perf_counter() - t  # wall time, beside the checks and exports
+        t_html = time.perf_counter()
+        report = build_report(result, verification, analysis)
+        report["exported"] = bool(export)
+        report["forced"] = bool(args.force and not ok)
+        write_report(tmp, cell=cell, report=report, trajectory=result.trajectory, metrics=report["metrics"],
+                     limits=_limits(result), figures=figures, standard=standard)
+        report["stage_seconds"]["html"] = t_view + time.perf_counter() - t_html
+        report["stage_seconds"]["total"] = time.perf_counter() - t0
         report["outputs"] = sorted(set(["toolpath.csv", "joints.csv", "report.json"] + written
                                        + [p.name for p in tmp.iterdir()]))
         (tmp / "report.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -231,69 +295,6 @@ def cmd_plan(args, command: str) -> int:
         print(f"programs {'written UNVERIFIED (--force)' if args.force else 'not written: a check failed'}")
     print(f"wrote     {args.output}")
     return 0 if ok else 1
-
-
-def _write_html(out, cell, result, verification, report, analysis) -> None:
-    """The analysis figures, report.html and view.html."""
-    from .analysis import analysis_figures
-
-    _write_views(out, cell, result, verification, report, analysis_figures(analysis, out))
-
-
-def _call_into(conn, fn, args):
-    try:
-        conn.send(("ok", fn(*args)))
-    except BaseException as exc:  # noqa: BLE001 - handed to the parent, which raises it
-        conn.send(("error", exc))
-    finally:
-        conn.close()
-
-
-def _start_call(fn, *args):
-    """Start ``fn(*args)`` in a forked process; :func:`_result` returns its value (or raises its error).
-    Inline where fork is not available."""
-    import multiprocessing as mp
-
-    try:
-        ctx = mp.get_context("fork")
-    except ValueError:
-        return ("value", fn(*args))
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_call_into, args=(child, fn, args), daemon=True)
-    proc.start()
-    child.close()
-    return ("proc", proc, parent)
-
-
-def _result(job):
-    if job[0] == "value":
-        return job[1]
-    _, proc, conn = job
-    try:
-        kind, value = conn.recv()
-    except EOFError:
-        proc.join()
-        raise RobotpolishError(f"a worker process stopped (exit status {proc.exitcode}); see the message above") from None
-    proc.join()
-    if kind == "error":
-        raise value
-    return value
-
-
-def _write_views(out, cell, result, verification, report, figures=()) -> None:
-    """view.html (the animated scene) and report.html with its figures."""
-    from .report import write_report
-    from .view import write_view_html
-
-    from .plan import markers
-
-    write_view_html(out / "view.html", result.cell_model, result.trajectory, result.toolpath,
-                    markers=markers(result, verification), title=f"robotpolish: {cell.name}")
-    jl = result.limits
-    robot = result.cell_model.robot
-    write_report(out, cell=cell, report=report, trajectory=result.trajectory, metrics=report["metrics"],
-                 limits={"lower": robot.lower, "upper": robot.upper, "velocity": jl.velocity,
-                         "acceleration": jl.acceleration}, figures=figures)
 
 
 def cmd_check(args, command: str) -> int:

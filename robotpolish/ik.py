@@ -37,6 +37,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from . import parallel
 from .errors import RobotpolishError
 from .robots import kinematics_only
 
@@ -1052,6 +1053,24 @@ def _figures(ik: CellIK, Q, targets, A, q0, dt, pe, ae, R) -> dict:
     }
 
 
+#: waypoints from which :func:`solve_toolpath` solves the toolpath in two halves, one per core
+SPLIT_MIN_WAYPOINTS = 20_000
+
+
+def _solve_passes(ik, passes, dt, samples_per_loop, q_prev, hint, progress=None, done=0, total=0) -> list:
+    """Solve ``passes`` in order from ``q_prev`` (each from the previous pass's end)."""
+    out = []
+    for p in passes:
+        pj, hint = _solve_pass(ik, p, dt=dt, samples_per_loop=samples_per_loop, q_previous=q_prev,
+                               progress=progress, progress_offset=done, progress_total=total, hint=hint)
+        out.append(pj)
+        done += len(p)
+        q_prev = pj.q[-1]
+        if progress is not None:
+            progress(done, total)
+    return out
+
+
 def solve_toolpath(
     cell_model,
     toolpath,
@@ -1061,8 +1080,15 @@ def solve_toolpath(
     options: IKOptions | None = None,
     q_start: np.ndarray | None = None,
     ik: CellIK | None = None,
+    split: bool | None = None,
 ) -> JointPath:
     """Convert every tool pose of a toolpath into joint configurations.
+
+    Passes are solved in order, each starting from the previous pass's end. A toolpath of
+    ``SPLIT_MIN_WAYPOINTS`` or more (and 4 passes or more) is solved in two halves, the second
+    in a second process: its first pass starts as if it came from the first pass's start, with
+    that start as its hint. The split depends on the toolpath only, not on the machine, so the
+    result is the same with one core or two.
 
     Args:
         cell_model: :class:`robotpolish.model.CellModel` of the cell.
@@ -1073,6 +1099,7 @@ def solve_toolpath(
         options: :class:`IKOptions`.
         q_start: (6,) configuration before the first pass [rad] (default: the robot's home).
         ik: a prebuilt :class:`CellIK` to reuse.
+        split: solve in two halves (see above); default: by the toolpath's size.
 
     Returns:
         :class:`JointPath`; check it with :func:`reach_report` (nothing raises on a miss).
@@ -1082,19 +1109,23 @@ def solve_toolpath(
     dt = loop_time / toolpath.samples_per_loop
     total = toolpath.n_poses
     q_prev = ik.home if q_start is None else np.asarray(q_start, float)
-    passes = []
-    done = 0
-    hint = None
-    for p in toolpath.passes:
-        pj, hint = _solve_pass(
-            ik, p, dt=dt, samples_per_loop=toolpath.samples_per_loop, q_previous=q_prev,
-            progress=progress, progress_offset=done, progress_total=total, hint=hint,
-        )
-        passes.append(pj)
-        done += len(p)
-        q_prev = pj.q[-1]
+    spl = toolpath.samples_per_loop
+    all_passes = toolpath.passes
+    if split is None:
+        split = total >= SPLIT_MIN_WAYPOINTS and len(all_passes) >= 4
+    if split:
+        # two halves, the second in a forked process: it starts as if it came from the first
+        # pass's start, with the first pass's start as its hint (the passes of a raster are alike)
+        m = (len(all_passes) + 1) // 2
+        first, hint = _solve_pass(ik, all_passes[0], dt=dt, samples_per_loop=spl, q_previous=q_prev)
+        job = parallel.start_call(_solve_passes, ik, all_passes[m:], dt, spl, first.q[0], hint)
+        head = [first] + _solve_passes(ik, all_passes[1:m], dt, spl, first.q[-1], hint, progress,
+                                       len(all_passes[0]), total)
+        passes = head + parallel.result(job)
         if progress is not None:
-            progress(done, total)
+            progress(total, total)
+    else:
+        passes = _solve_passes(ik, all_passes, dt, spl, q_prev, None, progress, 0, total)
     jp = JointPath(
         joint_names=ik.joint_names,
         passes=tuple(passes),

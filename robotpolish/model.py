@@ -62,7 +62,8 @@ class CellModel:
         robot: the robot definition.
         urdf_text: robot URDF + ``world`` root + ``tcp`` link (absolute mesh paths).
         model, data: Pinocchio model (fixed base, nq = 6, joint order = ``robot.joints``) and data.
-        visual_model: robot visuals plus tool, workpiece and obstacles.
+        visual_model: robot visuals plus tool, workpiece and obstacles; loaded on first use (the
+            robot's visual meshes take ~0.35 s to read and only the views need them).
         collision_model, collision_data: collision geometry and its data (process pairs inactive).
         tcp_frame: frame id of ``tcp``; tcp_frame_name: ``"tcp"``.
         pairs: (geometry id, geometry id) per collision pair, index i = ``collisionPairs[i]``.
@@ -77,7 +78,6 @@ class CellModel:
     urdf_text: str
     model: pin.Model
     data: pin.Data
-    visual_model: pin.GeometryModel
     collision_model: pin.GeometryModel
     collision_data: pin.GeometryData
     tcp_frame: int
@@ -93,6 +93,23 @@ class CellModel:
     _workpiece: int = field(default=-1, repr=False)
     _collision_results: list = field(default=None, repr=False)  # live references into collision_data
     _distance_results: list = field(default=None, repr=False)  # live references into _distance_data
+    _visual_extras: tuple = field(default=(), repr=False)  # (name, joint, frame, placement, shape, colour)
+    _visual: list = field(default_factory=list, repr=False)  # the visual model once loaded
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Robot visuals (the URDF's meshes) plus tool, workpiece and obstacles."""
+        if not self._visual:
+            try:
+                vm = pin.buildGeomFromUrdfString(self.model, self.urdf_text, pin.VISUAL)
+            except (RuntimeError, ValueError) as exc:
+                raise RobotError(f"Pinocchio cannot load the robot's visual meshes: {exc}", self.robot.urdf) from None
+            for name, joint, frame, placement, shape, colour in self._visual_extras:
+                go = pin.GeometryObject(name, joint, frame, placement, shape)
+                go.meshColor = np.array(colour, dtype=float)
+                vm.addGeometryObject(go)
+            self._visual.append(vm)
+        return self._visual[0]
 
     # ------------------------------------------------------------------ kinematics
 
@@ -380,7 +397,6 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
     text = cell_urdf(robot, cell.robot.base, cell.tool.mount)
     try:
         model = pin.buildModelFromXML(text)
-        visual_model = pin.buildGeomFromUrdfString(model, text, pin.VISUAL)
         collision_model = pin.buildGeomFromUrdfString(model, text, pin.COLLISION)
     except (RuntimeError, ValueError) as exc:
         raise RobotError(f"Pinocchio cannot load the URDF: {exc}", robot.urdf) from None
@@ -402,14 +418,14 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
     geo_names = [model.frames[go.parentFrame].name for go in collision_model.geometryObjects]
     n_robot = len(geo_names)
 
+    visual_extras = []
+
     def add(name, joint, frame, placement, shape, colour):
-        for gm in (collision_model, visual_model):
-            go = pin.GeometryObject(name, joint, frame, placement, shape)
-            go.meshColor = np.array(colour, dtype=float)
-            k = gm.addGeometryObject(go)
-            if gm is collision_model:
-                gid = k
-                geo_names.append(name)
+        go = pin.GeometryObject(name, joint, frame, placement, shape)
+        go.meshColor = np.array(colour, dtype=float)
+        gid = collision_model.addGeometryObject(go)
+        geo_names.append(name)
+        visual_extras.append((name, joint, frame, placement, shape, colour))
         return gid
 
     # Tool: abrasive centred on the TCP along tool z, holder, spindle body, bracket.
@@ -485,10 +501,10 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
     checked = [int(i) for i in np.flatnonzero(kinds_a != "process")]
     pair_names = [(geo_names[i], geo_names[k]) for i, k in pairs]
     log.debug("cell model: %d geometries, %d pairs", len(gos), len(pairs))
-    return CellModel(cell, robot, text, model, data, visual_model, collision_model, collision_data, tcp,
+    return CellModel(cell, robot, text, model, data, collision_model, collision_data, tcp,
                      pairs, kinds, pair_names, geo_names, TCP_FRAME, distance_data, process, checked,
                      abrasive, workpiece, list(collision_data.collisionResults),
-                     list(distance_data.distanceResults))
+                     list(distance_data.distanceResults), tuple(visual_extras))
 
 
 def _bracket(mount: Pose, z0: float, z1: float, spindle_radius: float):

@@ -127,6 +127,17 @@ def _pyplot():
     return plt
 
 
+def fixed_layout(fig, left=0.75, right=0.2, top=0.5, bottom=0.5, hspace=0.45, wspace=0.75) -> None:
+    """Subplot margins and gaps in inches (what ``tight_layout`` finds for these figures, at a
+    fraction of its cost: it draws every figure twice)."""
+    w, h = fig.get_size_inches()
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry() if fig.axes else (1, 1)
+    ah = (h - top - bottom - hspace * (rows - 1)) / rows
+    aw = (w - left - right - wspace * (cols - 1)) / cols
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        hspace=hspace / max(ah, 1e-3), wspace=wspace / max(aw, 1e-3))
+
+
 def _shade_links(ax, t: np.ndarray, pass_index: np.ndarray) -> None:
     """Grey bands over the link moves, full height: one artist for all of them."""
     from matplotlib.collections import PolyCollection
@@ -177,7 +188,7 @@ def joint_figure(path: Path, trajectory, values: np.ndarray, unit: str, title: s
     for ax in axes[-1]:
         ax.set_xlabel("time [s]", fontsize=8)
     fig.suptitle(title + " (grey: link moves)", fontsize=10)
-    fig.tight_layout()
+    fixed_layout(fig, left=0.75, top=0.55, bottom=0.45, hspace=0.4)
     fig.savefig(path, dpi=FIGURE_DPI, pil_kwargs=PNG_OPTIONS)
     plt.close(fig)
     return path
@@ -201,7 +212,7 @@ def rate_figure(path: Path, trajectory, loop_time: float) -> Path:
                  fontsize=10)
     ax.grid(True, lw=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    fixed_layout(fig, left=0.8, top=0.4, bottom=0.55)
     fig.savefig(path, dpi=FIGURE_DPI, pil_kwargs=PNG_OPTIONS)
     plt.close(fig)
     return path
@@ -395,7 +406,7 @@ def _place_figure(out_dir: Path, src: Path, used: set) -> str:
 
 
 def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics: Mapping,
-                 figures: Iterable[tuple[str, Path]] = ()) -> Path:
+                 figures: Iterable[tuple[str, Path]] = (), standard=None) -> Path:
     """Write ``out_dir/report.html`` and its PNG figures (see the module docstring).
 
     Args:
@@ -410,6 +421,8 @@ def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics:
             :class:`robotpolish.robots.RobotDefinition` or a dict of scaled limits.
         metrics: name -> number, shown as a table.
         figures: extra ``(title, png_path)`` pairs, embedded after the standard figures.
+        standard: the standard figures already drawn into ``out_dir`` (:func:`standard_figures`),
+            or None to draw them here.
 
     Returns:
         the path of ``report.html``.
@@ -418,7 +431,7 @@ def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics:
     out_dir.mkdir(parents=True, exist_ok=True)
     esc = html.escape
     loop_time = float(cell.process.loop_time)
-    figs = standard_figures(out_dir, trajectory, limits, loop_time)
+    figs = standard_figures(out_dir, trajectory, limits, loop_time) if standard is None else list(standard)
     used = {p.name for _, p in figs}
     extra = [(str(title), _place_figure(out_dir, Path(p), used)) for title, p in figures]
 

@@ -412,3 +412,21 @@ def test_start_reuse_keeps_the_searched_branch_and_roll():
     assert ep <= TOL_POS and ea <= TOL_AXIS
     rep = ik.reach_report(reused)
     assert rep["ok"] and rep["continuity_ok"]
+
+
+def test_two_halves_solve_every_pose_on_the_same_branch(plate_solution):
+    cm, tp, jp, _ = plate_solution
+    halves = ik.solve_toolpath(cm, tp, loop_time=0.5, split=True)
+    assert len(tp.passes) >= 2 and len(halves.passes) == len(tp.passes)
+    ep, ea = fk_check(cm, halves, tp)
+    assert ep <= TOL_POS and ea <= TOL_AXIS
+    rep = ik.reach_report(halves)
+    assert rep["ok"] and rep["continuity_ok"], rep
+    m = (len(tp.passes) + 1) // 2
+    # the first half is the sequential solve; the second starts on its branch and roll
+    for a, b in zip(jp.passes[:m], halves.passes[:m]):
+        np.testing.assert_array_equal(a.q, b.q)
+    for a, b in zip(jp.passes[m:], halves.passes[m:]):
+        assert a.branch.split(", spindle")[0] == b.branch.split(", spindle")[0]
+        assert np.max(np.abs(a.q[0] - b.q[0])) < 0.05
+    assert ik.solve_toolpath.__kwdefaults__["split"] is None and ik.SPLIT_MIN_WAYPOINTS > tp.n_poses

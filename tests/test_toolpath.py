@@ -43,6 +43,15 @@ def test_arc_length_reparametrisation_is_uniform():
     np.testing.assert_allclose(seg, c.length / 2000, rtol=1e-4)
 
 
+def test_w_of_s_inverts_the_arc_length():
+    raw, normals = _wavy_carrier()
+    c = smooth(raw, normals)
+    s = np.random.default_rng(1).uniform(0, c.length, 20000)
+    w = c.w_of_s(s)
+    assert np.abs(c.arc_length(w) - s).max() < 1e-12  # the Hermite guess alone is ~1e-9 m off
+    assert np.all(np.diff(c.w_of_s(np.sort(s))) >= 0)
+
+
 def test_flat_plate_tcp_height_and_pitch():
     cell = load_cell(CELLS / "plate.yaml")
     tp = build_toolpath(cell)
