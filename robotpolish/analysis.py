@@ -808,13 +808,10 @@ def _accumulate(acc, ii, zh, rho2h, dth, r, half, h, rate, k, areap, tool_edges)
     removal[lo:lo + n] += np.bincount(jj, weights=w * rate, minlength=n)
     ctime[lo:lo + n] += np.bincount(jj, weights=dth * (delta > 0), minlength=n)
     nz = len(tool_wear)
-    # searchsorted(tool_edges, zh) - 1 for uniform edges: the arithmetic guess, corrected by one
+    # the tool-wear bin of each hit (uniform bins; hits beyond the end edges go to the end bins)
     e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
-    i = np.clip(np.ceil((zh - e0) / bw), 0, nz).astype(np.intp)
-    i += (i < nz) & (tool_edges[np.minimum(i, nz)] < zh)
-    i -= (i > 0) & (tool_edges[np.maximum(i - 1, 0)] >= zh)
-    zb = np.clip(i - 1, 0, nz - 1)
-    tool_wear += np.bincount(zb, weights=k * w * areap[ii], minlength=nz)
+    zb = np.clip(np.floor((zh - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
+    tool_wear += np.bincount(zb, weights=w * areap[ii], minlength=nz) * k
 
 
 def _stencil_affine(affine, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp, step_maj, step_min, validp,
@@ -857,9 +854,13 @@ def _stencil_affine(affine, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, 
             continue
         kc = kf[k_lo:k_hi + 1]
         KC = len(kc)
-        z = Z0[:, :, None] + beta[:, None, None] * kc
-        rho2 = Q0[:, :, None] + kc * (Q1[:, :, None] + kc * Q2[:, None, None])
-        hit = (rho2 < r * r) & (np.abs(z) < lim)
+        # the (n, 2M+1, KC) box in single precision (~2x faster; rho^2 to ~1e-11 m^2, i.e. the
+        # interference to ~1e-9 m, against d0 >= 1e-5 m)
+        k32 = kc.astype(np.float32)
+        z = Z0.astype(np.float32)[:, :, None] + beta.astype(np.float32)[:, None, None] * k32
+        rho2 = Q0.astype(np.float32)[:, :, None] + k32 * (Q1.astype(np.float32)[:, :, None]
+                                                          + k32 * Q2.astype(np.float32)[:, None, None])
+        hit = (rho2 < np.float32(r * r)) & (np.abs(z) < np.float32(lim))
         f = np.flatnonzero(hit)
         rows = f // KC
         rowbase = ((ia[g] + pad) * nbp + (ib[g] + pad))[:, None] + m_off * step_maj + (j0 + k_lo) * step_min
