@@ -221,10 +221,17 @@ def _analyse_and_draw(result, out):
     return analysis, figures, standard
 
 
+def _write_view(path, result, marks) -> None:
+    from .view import write_view_html
+
+    write_view_html(path, result.cell_model, result.trajectory, result.toolpath, markers=marks,
+                    title=f"robotpolish: {result.cell.name}")
+
+
 def cmd_plan(args, command: str) -> int:
-    """Plan, check, analyse and write. Two processes share the work after the timing: the second
-    one analyses and draws every figure; this one checks, then writes the toolpath, the
-    programs and view.html meanwhile, and report.html and report.json last."""
+    """Plan, check, analyse and write. After the timing a second process analyses and draws every
+    figure while this one checks; then a third writes view.html while this one writes the
+    toolpath and the programs; report.html and report.json come last."""
     import json
 
     from .exporters import ProgramInfo, export_program
@@ -234,7 +241,6 @@ def cmd_plan(args, command: str) -> int:
     from .plan import build_report, markers
     from .report import write_report
     from .toolpath import pass_geometries
-    from .view import write_view_html
 
     cell, result, t0, bar = _plan_stages(args)
     secs = result.stage_seconds
@@ -251,6 +257,9 @@ def cmd_plan(args, command: str) -> int:
         info = ProgramInfo(cell.name, result.cell_model.robot.name,
                            f"{cell.pattern.type} R={cell.pattern.R * 1e3:g} mm a={cell.pattern.a * 1e3:g} mm "
                            f"pitch={cell.pattern.pitch * 1e3:g} mm", cell.process.loop_time, cycle_time, ok, command)
+        # view.html in a third process (the visual meshes and the scene), the exports here meanwhile
+        t_html = time.perf_counter()
+        view = parallel.start_call(_write_view, tmp / "view.html", result, markers(result, verification))
         t_exp = time.perf_counter()
         written = []
         write_toolpath_csv(tmp / "toolpath.csv", result.toolpath)
@@ -270,10 +279,8 @@ def cmd_plan(args, command: str) -> int:
                     written += [p.name for p in export_program(fmt, result.trajectory, result.cell_model.robot, info,
                                                                tmp)]
         secs["exports"] = time.perf_counter() - t_exp
-        t_html = time.perf_counter()
-        write_view_html(tmp / "view.html", result.cell_model, result.trajectory, result.toolpath,
-                        markers=markers(result, verification), title=f"robotpolish: {cell.name}")
-        t_view = time.perf_counter() - t_html
+        parallel.result(view)
+        t_view = time.perf_counter() - t_html  # wall time, beside the exports
         _step(bar, stage, 2, 3)
         analysis, figures, standard = parallel.result(job)
         _step(bar, stage, 3, 3, close=True)

@@ -45,8 +45,9 @@ def write_toolpath_csv(path: Path, toolpath: Toolpath) -> None:
     """``toolpath.csv``: header ``pass,u,x,y,z,ax,ay,az``; TCP [m] and unit tool axis, world frame."""
     blocks = [np.column_stack([np.full(len(p), p.index), p.u, p.positions, p.axes]) for p in toolpath.passes]
     data = np.concatenate(blocks)
-    np.savetxt(path, data, delimiter=",", header="pass,u,x,y,z,ax,ay,az", comments="",
-               fmt=["%d", "%.6f", "%.9f", "%.9f", "%.9f", "%.9f", "%.9f", "%.9f"])
+    from .exporters._common import format_rows
+
+    path.write_text("pass,u,x,y,z,ax,ay,az\n" + format_rows("%d,%.6f" + ",%.9f" * 6 + "\n", data))
 
 
 def read_toolpath_csv(path: Path) -> dict:
