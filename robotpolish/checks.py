@@ -56,7 +56,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .model import reset_gjk_guesses
+from .model import _GJK_GUESS, _GJK_HINT, reset_gjk_guesses
 from scipy.interpolate import CubicSpline
 
 log = logging.getLogger(__name__)
@@ -441,6 +441,22 @@ def _dense_program(program, rate_hz: float):
     return np.concatenate(ts), np.concatenate(qs), np.concatenate(vs), np.concatenate(as_)
 
 
+def _cubic_derivative_peaks(cs) -> tuple[np.ndarray, np.ndarray]:
+    """Exact largest ``|first|`` and ``|second derivative|`` per column of a scipy ``CubicSpline``:
+    per piece the velocity is a quadratic (ends or vertex), the acceleration linear (ends)."""
+    c = cs.c  # (4, pieces, columns): c0 x^3 + c1 x^2 + c2 x + c3 on [0, h]
+    h = np.diff(cs.x)[:, None]
+    v0, v1 = c[2], 3 * c[0] * h * h + 2 * c[1] * h + c[2]
+    a0, a1 = 2 * c[1], 6 * c[0] * h + 2 * c[1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = -c[1] / (3 * c[0])
+    inside = np.isfinite(xs) & (xs > 0) & (xs < h)
+    vx = np.where(inside, c[2] - c[1] * c[1] / np.where(inside, 3 * c[0], 1.0), 0.0)
+    vpk = np.maximum(np.maximum(np.abs(v0), np.abs(v1)), np.abs(vx)).max(axis=0)
+    apk = np.maximum(np.abs(a0), np.abs(a1)).max(axis=0)
+    return vpk, apk
+
+
 def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) -> dict:
     names = trajectory.joint_names
     lo, hi = np.asarray(cm.robot.lower, float), np.asarray(cm.robot.upper, float)
@@ -536,12 +552,12 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
     # independent dense view of what is sent: a cubic spline through the exported samples (reported)
     interp = {}
     if len(t) >= 4:
-        cs = CubicSpline(t, q)
-        tt = np.linspace(t[0], t[-1], int(math.ceil((t[-1] - t[0]) * 1000.0)) + 1)
-        interp = {"velocity_ratio": float((np.abs(cs(tt, 1)) / vmax).max()),
-                  "acceleration_ratio": float((np.abs(cs(tt, 2)) / amax).max()),
-                  "note": "cubic spline through the exported samples at 1 kHz (how a controller might "
-                          "interpolate them); reported, not failed: its overshoot at jerk steps is the spline's"}
+        vpk, apk = _cubic_derivative_peaks(CubicSpline(t, q))
+        interp = {"velocity_ratio": float((vpk / vmax).max()),
+                  "acceleration_ratio": float((apk / amax).max()),
+                  "note": "cubic spline through the exported samples, its exact largest velocity and "
+                          "acceleration (how a controller might interpolate them); reported, not failed: "
+                          "its overshoot at jerk steps is the spline's"}
 
     rate = _rate(trajectory, toolpath, program, tol)
     violations.sort(key=lambda x: x["time_s"])
@@ -732,7 +748,7 @@ def _advance(cm, Q, M, pairs, spacing: float):
     m, d, gm = cm.model, cm.data, cm.collision_model
     ddata = pin.GeometryData(gm)
     upd, dist_of = pin.updateGeometryPlacements, pin.computeDistance
-    dreq = ddata.distanceRequests
+    dreq = list(ddata.distanceRequests)  # live references, built once (indexing the vector costs ~0.4 us)
     mind = np.full(len(cm.pairs), np.inf)
     argk = np.zeros(len(cm.pairs), dtype=int)
     ek = {int(p): [] for p in pairs}
@@ -752,7 +768,9 @@ def _advance(cm, Q, M, pairs, spacing: float):
             due.append(pop(heap)[1])
         upd(m, d, gm, ddata, Q[k])
         for p in due:
-            reset_gjk_guesses(dreq, (p,))
+            r = dreq[p]  # reset_gjk_guesses, inline
+            r.cached_gjk_guess = _GJK_GUESS
+            r.cached_support_func_guess = _GJK_HINT
             dist = dist_of(gm, ddata, p).min_distance
             n += 1
             ek[p].append(k)

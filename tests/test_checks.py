@@ -268,3 +268,19 @@ def test_vectorised_helpers_match_their_references(plate):
     assert np.abs(_tcp_poses(r.cell_model, q) - r.cell_model.tcp_poses(q)).max() < 1e-12
     for g in pass_geometries(r.cell, corner=0.0):
         assert _sample_count(g, 16) == len(g.sample(16))
+
+
+def test_cubic_spline_peaks_are_exact():
+    from scipy.interpolate import CubicSpline
+
+    from robotpolish.checks import _cubic_derivative_peaks
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.004, 0.012, 400))
+    q = np.cumsum(rng.normal(size=(400, 3)), axis=0) * 1e-3
+    cs = CubicSpline(t, q)
+    vpk, apk = _cubic_derivative_peaks(cs)
+    tt = np.union1d(np.linspace(t[0], t[-1], 2_000_001), t)  # the acceleration peaks at knots
+    vd, ad = np.abs(cs(tt, 1)).max(axis=0), np.abs(cs(tt, 2)).max(axis=0)
+    assert np.all(vpk >= vd) and np.allclose(vpk, vd, rtol=1e-6)
+    np.testing.assert_allclose(apk, ad, rtol=1e-9)
