@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import csv
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,8 @@ from .errors import CellError
 from .surfaces import CarrierPoints
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+#: arc-length error [m] up to which the table's Hermite interpolation is ``w_of_s`` without a Newton step
+HERMITE_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,7 @@ class Carrier:
     w_table: np.ndarray  # (N,)
     length: float  # [m]
     speed_table: np.ndarray  # (N,) ds/dw at w_table
+    hermite_error: float = np.inf  # [m] largest |arc_length(w_of_s(s)) - s| of the table guess, cell middles
 
     def arc_length(self, w: np.ndarray) -> np.ndarray:
         """Arc length [m] from the start to spline parameter ``w`` (8-point Gauss per table cell)."""
@@ -54,13 +57,8 @@ class Carrier:
         speed = np.linalg.norm(self.spline(x, 1), axis=-1)
         return self.s_table[i] + half * (speed @ _GL_W)
 
-    def w_of_s(self, s: np.ndarray) -> np.ndarray:
-        """Spline parameter at arc length ``s`` [m].
-
-        A cubic Hermite guess on the arc-length table (``dw/ds = 1/speed`` at its nodes; error
-        of order cell^4 * curvature^2, ~1e-9 m), then one Newton step, which squares that error.
-        """
-        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+    def _hermite(self, s: np.ndarray) -> np.ndarray:
+        """Cubic Hermite interpolation of ``w(s)`` on the table (``dw/ds = 1/speed`` at its nodes)."""
         st, wt = self.s_table, self.w_table
         i = np.clip(np.searchsorted(st, s, side="right") - 1, 0, len(st) - 2)
         hs = st[i + 1] - st[i]
@@ -69,7 +67,19 @@ class Carrier:
         x2, x3 = x * x, x * x * x
         w = ((2 * x3 - 3 * x2 + 1) * wt[i] + (x3 - 2 * x2 + x) * d0 + (3 * x2 - 2 * x3) * wt[i + 1]
              + (x3 - x2) * d1)
-        w = np.clip(w, self.knots[0], self.knots[-1])
+        return np.clip(w, self.knots[0], self.knots[-1])
+
+    def w_of_s(self, s: np.ndarray) -> np.ndarray:
+        """Spline parameter at arc length ``s`` [m].
+
+        The cubic Hermite interpolation on the arc-length table; where its error, measured at the
+        middle of every table cell when the carrier is smoothed (``hermite_error``), exceeds
+        ``HERMITE_TOLERANCE``, one Newton step on the Gauss arc length follows, which squares it.
+        """
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        w = self._hermite(s)
+        if self.hermite_error <= HERMITE_TOLERANCE:
+            return w
         speed = np.linalg.norm(self.spline(w, 1), axis=-1)
         return np.clip(w - (self.arc_length(w) - s) / speed, self.knots[0], self.knots[-1])
 
@@ -114,7 +124,10 @@ def smooth(raw: CarrierPoints, normals: np.ndarray, table_per_knot: int = 4) -> 
     seg = 0.5 * (b - a) * (np.linalg.norm(spline(x, 1), axis=-1) @ _GL_W)
     st = np.concatenate([[0.0], np.cumsum(seg)])
     speed = np.linalg.norm(spline(wt, 1), axis=-1)
-    return Carrier(P, V, Nrm, w, spline, nspline, st, wt, float(st[-1]), speed)
+    c = Carrier(P, V, Nrm, w, spline, nspline, st, wt, float(st[-1]), speed)
+    mid = 0.5 * (st[1:] + st[:-1])
+    err = float(np.abs(c.arc_length(c._hermite(mid)) - mid).max())
+    return replace(c, hermite_error=err)
 
 
 # ------------------------------------------------------------------ imports

@@ -48,8 +48,14 @@ def test_w_of_s_inverts_the_arc_length():
     c = smooth(raw, normals)
     s = np.random.default_rng(1).uniform(0, c.length, 20000)
     w = c.w_of_s(s)
-    assert np.abs(c.arc_length(w) - s).max() < 1e-12  # the Hermite guess alone is ~1e-9 m off
+    assert c.hermite_error > 1e-12  # the table's Hermite guess alone is ~5e-8 m off: Newton follows
+    assert np.abs(c.arc_length(w) - s).max() < 1e-12
     assert np.all(np.diff(c.w_of_s(np.sort(s))) >= 0)
+    # a straight carrier: the guess is exact and is the answer
+    g = pass_geometries(load_cell(CELLS / "plate.yaml"))[0].carrier
+    assert g.hermite_error <= 1e-12
+    s = np.linspace(0, g.length, 5001)
+    assert np.abs(g.arc_length(g.w_of_s(s)) - s).max() < 1e-12
 
 
 def test_flat_plate_tcp_height_and_pitch():
