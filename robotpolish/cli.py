@@ -209,38 +209,74 @@ def _limits(result) -> dict:
 
 
 def _analyse_and_draw(result, out):
-    """The second process of ``plan``: the analysis, its figures and the joint and rate figures,
-    drawn into ``out``; returns (analysis, analysis figures, standard figures)."""
+    """The second process of ``plan``: the analysis and its figures, then toolpath.csv and
+    joints.csv (written whatever the checks say), into ``out``; returns (analysis, [(title, path)])."""
     from .analysis import analysis_figures
+    from .exporters.joint_csv import csv_text
+    from .outputs import write_toolpath_csv
     from .plan import analyse_result
-    from .report import standard_figures
 
     analysis = analyse_result(result)
     figures = analysis_figures(analysis, out)
-    standard = standard_figures(out, result.trajectory, _limits(result), result.cell.process.loop_time)
-    return analysis, figures, standard
+    write_toolpath_csv(out / "toolpath.csv", result.toolpath)
+    (out / "joints.csv").write_text(csv_text(result.trajectory))
+    return analysis, figures
 
 
-def _write_view(path, result, marks) -> None:
+def _draw_and_view(result, out, receive):
+    """The third process of ``plan``: the joint and rate figures, then (once the checks have
+    sent their markers) ``view.html``; returns the figures [(title, path)]."""
+    from .report import standard_figures
     from .view import write_view_html
 
-    write_view_html(path, result.cell_model, result.trajectory, result.toolpath, markers=marks,
+    figures = standard_figures(out, result.trajectory, _limits(result), result.cell.process.loop_time)
+    write_view_html(out / "view.html", result.cell_model, result.trajectory, result.toolpath, markers=receive(),
                     title=f"robotpolish: {result.cell.name}")
+    return figures
+
+
+def _write_programs(tmp, cell, result, ok: bool, command: str) -> list[str]:
+    """The programs of the cell's formats (joints.csv is written beside them, see
+    :func:`_analyse_and_draw`: the csv format adds trajectory.json); returns their names."""
+    from .exporters import ProgramInfo, export_program
+    from .exporters._common import write_all
+    from .exporters.joint_csv import json_text
+    from .exporters.sinumerik import write_program
+    from .toolpath import pass_geometries
+
+    t = time.perf_counter()
+    written = []
+    info = ProgramInfo(cell.name, result.cell_model.robot.name,
+                       f"{cell.pattern.type} R={cell.pattern.R * 1e3:g} mm a={cell.pattern.a * 1e3:g} mm "
+                       f"pitch={cell.pattern.pitch * 1e3:g} mm", cell.process.loop_time,
+                       result.program.metrics["cycle_time_s"], ok, command)
+    for fmt in cell.export.formats:
+        if fmt == "sinumerik":
+            write_program(tmp / "program.mpf", pass_geometries(cell, result.corner["halfwidth_loops"]), cell,
+                          header_lines(cell, None, ("5-axis toolpath, robot checks passed" if ok else
+                                                    "UNVERIFIED - forced export; the robot's checks failed "
+                                                    "(they do not check a machine tool)"), command,
+                                       sum(p.loops for p in result.toolpath.passes) * cell.process.loop_time),
+                          cell.pattern.samples_per_loop)
+            written.append("program.mpf")
+        elif fmt == "csv":
+            written += [p.name for p in write_all({tmp / "trajectory.json": json_text(result.trajectory, info)})]
+        else:
+            written += [p.name for p in export_program(fmt, result.trajectory, result.cell_model.robot, info, tmp)]
+    result.stage_seconds["exports"] = time.perf_counter() - t
+    return written
 
 
 def cmd_plan(args, command: str) -> int:
-    """Plan, check, analyse and write. After the timing a second process analyses and draws every
-    figure while this one checks; then a third writes view.html while this one writes the
-    toolpath and the programs; report.html and report.json come last."""
+    """Plan, check, analyse and write. After the timing three processes share the work: a second
+    one analyses, draws the analysis figures and writes toolpath.csv and joints.csv; a third draws
+    the joint and rate figures and then view.html (with the checks' markers); this one checks and
+    writes the programs. report.html and report.json come last."""
     import json
 
-    from .exporters import ProgramInfo, export_program
-    from .exporters.joint_csv import csv_text
-    from .exporters.sinumerik import write_program
-    from .outputs import output_dir, write_toolpath_csv
+    from .outputs import output_dir
     from .plan import build_report, markers
     from .report import write_report
-    from .toolpath import pass_geometries
 
     cell, result, t0, bar = _plan_stages(args)
     secs = result.stage_seconds
@@ -249,52 +285,34 @@ def cmd_plan(args, command: str) -> int:
         t = time.perf_counter()
         _step(bar, stage, 0, 3)
         job = parallel.start_call(_analyse_and_draw, result, tmp)
-        verification = _verify(result)
-        _step(bar, stage, 1, 3)
-        ok = build_report(result, verification)["ok"]
-        export = ok or args.force
-        cycle_time = result.program.metrics["cycle_time_s"]
-        info = ProgramInfo(cell.name, result.cell_model.robot.name,
-                           f"{cell.pattern.type} R={cell.pattern.R * 1e3:g} mm a={cell.pattern.a * 1e3:g} mm "
-                           f"pitch={cell.pattern.pitch * 1e3:g} mm", cell.process.loop_time, cycle_time, ok, command)
-        # view.html in a third process (the visual meshes and the scene), the exports here meanwhile
-        t_html = time.perf_counter()
-        view = parallel.start_call(_write_view, tmp / "view.html", result, markers(result, verification))
-        t_exp = time.perf_counter()
-        written = []
-        write_toolpath_csv(tmp / "toolpath.csv", result.toolpath)
-        if not (export and "csv" in cell.export.formats):  # else the csv exporter writes it
-            (tmp / "joints.csv").write_text(csv_text(result.trajectory))
-        if export:
-            for fmt in cell.export.formats:
-                if fmt == "sinumerik":
-                    write_program(tmp / "program.mpf", pass_geometries(cell, result.corner["halfwidth_loops"]), cell,
-                                  header_lines(cell, None, ("5-axis toolpath, robot checks passed" if ok else
-                                                            "UNVERIFIED - forced export; the robot's checks failed "
-                                                            "(they do not check a machine tool)"), command,
-                                               sum(p.loops for p in result.toolpath.passes) * cell.process.loop_time),
-                                  cell.pattern.samples_per_loop)
-                    written.append("program.mpf")
-                else:
-                    written += [p.name for p in export_program(fmt, result.trajectory, result.cell_model.robot, info,
-                                                               tmp)]
-        secs["exports"] = time.perf_counter() - t_exp
-        parallel.result(view)
-        t_view = time.perf_counter() - t_html  # wall time, beside the exports
-        _step(bar, stage, 2, 3)
-        analysis, figures, standard = parallel.result(job)
-        _step(bar, stage, 3, 3, close=True)
-        secs["analysis"] = time.perf_counter() - t  # wall time, beside the checks and exports
+        views = parallel.start_call(_draw_and_view, result, tmp, inbox=True)
+        try:
+            verification = _verify(result)
+            views.send(markers(result, verification))
+            _step(bar, stage, 1, 3)
+            ok = build_report(result, verification)["ok"]
+            export = ok or args.force
+            written = _write_programs(tmp, cell, result, ok, command) if export else []
+            secs.setdefault("exports", 0.0)
+            _step(bar, stage, 2, 3)
+            analysis, figures = parallel.result(job)
+            secs["analysis"] = time.perf_counter() - t  # wall time, beside the checks and exports
+            standard = parallel.result(views)
+            t_views = time.perf_counter() - t
+            _step(bar, stage, 3, 3, close=True)
+        except BaseException:
+            job.cancel()
+            views.cancel()
+            raise
         t_html = time.perf_counter()
         report = build_report(result, verification, analysis)
         report["exported"] = bool(export)
         report["forced"] = bool(args.force and not ok)
         write_report(tmp, cell=cell, report=report, trajectory=result.trajectory, metrics=report["metrics"],
                      limits=_limits(result), figures=figures, standard=standard)
-        report["stage_seconds"]["html"] = t_view + time.perf_counter() - t_html
+        report["stage_seconds"]["html"] = t_views + time.perf_counter() - t_html  # wall, beside the rest
         report["stage_seconds"]["total"] = time.perf_counter() - t0
-        report["outputs"] = sorted(set(["toolpath.csv", "joints.csv", "report.json"] + written
-                                       + [p.name for p in tmp.iterdir()]))
+        report["outputs"] = sorted(set(["report.json"] + written + [p.name for p in tmp.iterdir()]))
         (tmp / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     for line in _summary(cell, result, report, verification):
         print(line)

@@ -1,10 +1,13 @@
-"""Work in a second process (fork): both cores of a small machine, for stages that are independent.
+"""Work in other processes (fork): both cores of a small machine, for stages that are independent.
 
 :func:`start_call` forks a process that runs ``fn(*args)``; :func:`result` waits for its value
 and returns it, or raises the exception it raised. The child inherits everything by fork (the
-cell model, placo's solver, the arrays): only the arguments' references and the value cross.
-Where fork is not available, or the machine has one core, the call runs inline instead, with
-the same result.
+cell model, placo's solver, the arrays): only the value crosses back. With ``inbox=True`` the
+child also gets a ``receive()`` callable as its last argument: it blocks until the parent hands
+over a late input with :meth:`Job.send` (for work that can start before all of its inputs exist).
+
+Where fork is not available, or the machine has one core, the call runs inline instead (at
+:func:`result`, after any :meth:`Job.send`), with the same result.
 """
 
 from __future__ import annotations
@@ -12,6 +15,12 @@ from __future__ import annotations
 import os
 
 from .errors import RobotpolishError
+
+
+def can_fork() -> bool:
+    import multiprocessing as mp
+
+    return (os.cpu_count() or 1) >= 2 and "fork" in mp.get_all_start_methods()
 
 
 def _call_into(conn, fn, args):
@@ -23,43 +32,69 @@ def _call_into(conn, fn, args):
         conn.close()
 
 
-def can_fork() -> bool:
-    import multiprocessing as mp
+class Job:
+    """A call running in a forked process (or deferred, inline): see :func:`start_call`."""
 
-    return (os.cpu_count() or 1) >= 2 and "fork" in mp.get_all_start_methods()
+    def __init__(self, fn, args, inbox: bool = False):
+        self._fn, self._args, self._inbox = fn, tuple(args), inbox
+        self._proc = self._conn = self._send_conn = None
+        self._sent = []
+        if not can_fork():
+            return
+        import multiprocessing as mp
 
+        ctx = mp.get_context("fork")
+        parent, child = ctx.Pipe(duplex=False)
+        if inbox:
+            receive_end, self._send_conn = ctx.Pipe(duplex=False)
+            args = (*self._args, receive_end.recv)
+        else:
+            args = self._args
+        self._proc = ctx.Process(target=_call_into, args=(child, fn, args), daemon=True)
+        self._proc.start()
+        child.close()
+        self._conn = parent
 
-def start_call(fn, *args):
-    """Start ``fn(*args)`` in a forked process; :func:`result` returns its value (or raises its
-    error). Inline where fork is not available or there is one core."""
-    import multiprocessing as mp
+    def send(self, value) -> None:
+        """Hand ``value`` to the child's ``receive()`` (``inbox=True`` jobs)."""
+        if not self._inbox:
+            raise ValueError("this job has no inbox")
+        if self._proc is None:
+            self._sent.append(value)
+        else:
+            self._send_conn.send(value)
 
-    if not can_fork():
+    def result(self):
+        """The call's value (waits for it), or the exception it raised."""
+        if self._proc is None:
+            if self._inbox:
+                sent = iter(self._sent)
+                return self._fn(*self._args, lambda: next(sent))
+            return self._fn(*self._args)
         try:
-            return ("value", fn(*args))
-        except Exception as exc:  # raised by result(), as from a process
-            return ("error", exc)
-    ctx = mp.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_call_into, args=(child, fn, args), daemon=True)
-    proc.start()
-    child.close()
-    return ("proc", proc, parent)
+            kind, value = self._conn.recv()
+        except EOFError:
+            self._proc.join()
+            raise RobotpolishError(f"a worker process stopped (exit status {self._proc.exitcode}); "
+                                   "see the message above") from None
+        self._proc.join()
+        if kind == "error":
+            raise value
+        return value
 
 
-def result(job):
+    def cancel(self) -> None:
+        """Stop the child if it still runs (the parent failed before it needed the value)."""
+        if self._proc is not None and self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+
+
+def start_call(fn, *args, inbox: bool = False) -> Job:
+    """Start ``fn(*args)`` (``fn(*args, receive)`` with ``inbox``) in a forked process."""
+    return Job(fn, args, inbox)
+
+
+def result(job: Job):
     """The value of a :func:`start_call` job (waits for it), or the exception it raised."""
-    if job[0] == "value":
-        return job[1]
-    if job[0] == "error":
-        raise job[1]
-    _, proc, conn = job
-    try:
-        kind, value = conn.recv()
-    except EOFError:
-        proc.join()
-        raise RobotpolishError(f"a worker process stopped (exit status {proc.exitcode}); see the message above") from None
-    proc.join()
-    if kind == "error":
-        raise value
-    return value
+    return job.result()
