@@ -753,38 +753,34 @@ def _advance(cm, Q, M, pairs, spacing: float):
     argk = np.zeros(len(cm.pairs), dtype=int)
     ek = {int(p): [] for p in pairs}
     ed = {int(p): [] for p in pairs}
-    rows = {int(p): M[int(p)] for p in pairs}
-    best = {int(p): math.inf for p in pairs}
-    bestk = {int(p): 0 for p in pairs}
+    rows = {int(p): memoryview(np.ascontiguousarray(M[int(p)])) for p in pairs}  # scalar reads as floats
     heap = [(0, int(p)) for p in pairs]
     heapq.heapify(heap)
     last = len(Q) - 1
     n = 0
     pop, push = heapq.heappop, heapq.heappush
-    while heap:
-        k = heap[0][0]
-        due = []
-        while heap and heap[0][0] == k:
-            due.append(pop(heap)[1])
-        upd(m, d, gm, ddata, Q[k])
-        for p in due:
-            r = dreq[p]  # reset_gjk_guesses, inline
-            r.cached_gjk_guess = _GJK_GUESS
-            r.cached_support_func_guess = _GJK_HINT
-            dist = dist_of(gm, ddata, p).min_distance
-            n += 1
-            ek[p].append(k)
-            ed[p].append(dist)
-            if dist < best[p]:
-                best[p], bestk[p] = dist, k
-            if k < last:
-                Mp = rows[p]
-                target = Mp[k] + max(spacing, dist)
-                # the first configuration whose motion bound reaches the target (usually the next one)
-                nk = k + 1 if Mp[k + 1] >= target else int(Mp.searchsorted(target, side="left"))
-                push(heap, (min(last, nk), p))
+    placed = -1
+    while heap:  # (configuration, pair) in order: each configuration's pairs come out together
+        k, p = pop(heap)
+        if k != placed:
+            upd(m, d, gm, ddata, Q[k])
+            placed = k
+        r = dreq[p]  # reset_gjk_guesses, inline
+        r.cached_gjk_guess = _GJK_GUESS
+        r.cached_support_func_guess = _GJK_HINT
+        dist = dist_of(gm, ddata, p).min_distance
+        n += 1
+        ek[p].append(k)
+        ed[p].append(dist)
+        if k < last:
+            mv = rows[p]
+            target = mv[k] + (dist if dist > spacing else spacing)
+            # the first configuration whose motion bound reaches the target (usually the next one)
+            nk = k + 1 if mv[k + 1] >= target else int(M[p].searchsorted(target, side="left"))
+            push(heap, (nk if nk < last else last, p))
     for p in ek:
-        mind[p], argk[p] = best[p], bestk[p]
+        i = int(np.argmin(ed[p]))
+        mind[p], argk[p] = ed[p][i], ek[p][i]
     evals = {p: (np.asarray(ek[p], dtype=int), np.asarray(ed[p], dtype=float)) for p in ek}
     return mind, argk, evals, n
 
