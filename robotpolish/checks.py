@@ -424,21 +424,17 @@ def _check_reach(cm, trajectory, toolpath, program, tol: Tolerances, reference=N
 # --------------------------------------------------------------------------- limits
 
 
-def _dense_program(program, rate_hz: float):
-    """The program re-evaluated at >= ``rate_hz``: t, q, qd, qdd (each segment's own law)."""
-    ts, qs, vs, as_ = [], [], [], []
+def _dense_segments(program, rate_hz: float):
+    """The program re-evaluated at >= ``rate_hz``, segment by segment (each segment's own law):
+    yields (t, q, qd, qdd)."""
     pi = iter(program.passes)
     li = iter(program.links)
     for s in program.segments:
         obj = next(pi) if s.kind == "pass" else next(li)
         n = max(int(math.ceil((s.t1 - s.t0) * rate_hz)), 1)
         tl = np.linspace(0.0, s.t1 - s.t0, n + 1)
-        r = obj.at(tl)
-        ts.append(s.t0 + tl)
-        qs.append(r[0])
-        vs.append(r[1])
-        as_.append(r[2])
-    return np.concatenate(ts), np.concatenate(qs), np.concatenate(vs), np.concatenate(as_)
+        q, qd, qdd = obj.at(tl)[:3]
+        yield s.t0 + tl, q, qd, qdd
 
 
 def _cubic_derivative_peaks(cs) -> tuple[np.ndarray, np.ndarray]:
@@ -536,10 +532,34 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
     # dense re-evaluation of the program's own segments
     dense = {"checked": False}
     if program is not None:
-        td, qd_, vd, ad = _dense_program(program, max(tol.dense_rate_hz, 1000.0))
-        record("dense_program", "position", td, qd_)
-        record("dense_program", "velocity", td, vd, vmax)
-        record("dense_program", "acceleration", td, ad, amax)
+        # segment by segment (the whole program at 1 kHz would be ~100 MB): the peak ratio of each
+        # kind, the rows beyond it, and the first segment with a violation, recorded as above
+        peak = {"position": -np.inf, "velocity": 0.0, "acceleration": 0.0}
+        count = dict.fromkeys(peak, 0)
+        first_bad = {}
+        points, t_lo, t_hi = 0, np.inf, -np.inf
+        for td, qd_, vd, ad in _dense_segments(program, max(tol.dense_rate_hz, 1000.0)):
+            points += len(td)
+            t_lo, t_hi = min(t_lo, td[0]), max(t_hi, td[-1])
+            over = np.maximum(lo - qd_, qd_ - hi)
+            for kind, worst, bad in (
+                    ("position", over, over > tol.position_limit_rad),
+                    ("velocity", np.abs(vd) / vmax, None),
+                    ("acceleration", np.abs(ad) / amax, None)):
+                if bad is None:
+                    bad = worst > 1.0 + tol.limit_rtol
+                peak[kind] = max(peak[kind], float(worst.max()))
+                rows = int(bad.any(axis=1).sum())
+                if rows:
+                    count[kind] += rows
+                    first_bad.setdefault(kind, (td, qd_, vd, ad))
+        for kind, limit, col in (("position", None, 1), ("velocity", vmax, 2), ("acceleration", amax, 3)):
+            if kind in first_bad:
+                seg = first_bad[kind]
+                record("dense_program", kind, seg[0], seg[col], limit)
+                violations[-1]["count"] = count[kind]
+            key = "position_excess_rad" if kind == "position" else kind
+            ratios.setdefault(key, {})["dense_program"] = peak[kind]
         pj = np.array([np.abs(mv.phase_j).max(axis=1) for mv in program.links]) if program.links else np.zeros((1, 6))
         jerk_max["ruckig_ratio"] = float((pj / jmax).max())
         if np.any(pj > jmax * (1 + tol.limit_rtol)):
@@ -548,7 +568,7 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
             violations.append({"time_s": seg.t0, "pass": -1, "segment": seg.name, "joint": names[j], "kind": "jerk",
                                "source": "ruckig", "value": float(pj[i, j]), "limit": float(jmax[j]), "count": 1,
                                "message": f"{names[j]} jerk {pj[i, j]:.6g} rad/s^3 beyond {jmax[j]:.6g} in {seg.name}"})
-        dense = {"checked": True, "rate_hz": float(len(td) / max(td[-1] - td[0], 1e-12)), "points": int(len(td))}
+        dense = {"checked": True, "rate_hz": float(points / max(t_hi - t_lo, 1e-12)), "points": int(points)}
     # independent dense view of what is sent: a cubic spline through the exported samples (reported)
     interp = {}
     if len(t) >= 4:

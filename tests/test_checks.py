@@ -284,3 +284,29 @@ def test_cubic_spline_peaks_are_exact():
     vd, ad = np.abs(cs(tt, 1)).max(axis=0), np.abs(cs(tt, 2)).max(axis=0)
     assert np.all(vpk >= vd) and np.allclose(vpk, vd, rtol=1e-6)
     np.testing.assert_allclose(apk, ad, rtol=1e-9)
+
+
+def test_dense_program_finds_the_first_violation_and_counts_them(plate):
+    from dataclasses import replace
+
+    from robotpolish.checks import Tolerances, _check_limits
+
+    r, _ = plate
+    lim = replace(r.limits, velocity=r.limits.velocity * 0.3, acceleration=r.limits.acceleration * 0.5)
+    d = _check_limits(r.cell_model, r.trajectory, r.toolpath, r.program, lim, Tolerances())["details"]
+    dense = {v["kind"]: v for v in d["violations"] if v["source"] == "dense_program"}
+    assert set(dense) == {"velocity", "acceleration"}
+    for kind, scale in (("velocity", 0.3), ("acceleration", 0.5)):
+        assert d["max_ratio"][kind]["dense_program"] == pytest.approx(1 / scale, rel=2e-3)
+        # the first sample beyond the scaled limit, at 1 kHz, and how many there are
+        td = np.concatenate([s[0] for s in _segments(r.program)])
+        x = np.concatenate([s[1 if kind == "velocity" else 2] for s in _segments(r.program)])
+        bad = (np.abs(x) / getattr(lim, kind) > 1 + Tolerances().limit_rtol).any(axis=1)
+        assert dense[kind]["time_s"] == pytest.approx(td[np.argmax(bad)], abs=1e-9)
+        assert dense[kind]["count"] == int(bad.sum())
+
+
+def _segments(program):
+    from robotpolish.checks import _dense_segments
+
+    return [(t, qd, qdd) for t, _, qd, qdd in _dense_segments(program, 1000.0)]
