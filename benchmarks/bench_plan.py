@@ -95,7 +95,9 @@ def main(argv=None):
     t0 = time.perf_counter()
     status = cli_main(["plan", str(cell_path), "-o", str(out)])
     end_to_end = time.perf_counter() - t0
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # the largest resident set of this process and of the worker processes (each on its own)
+    peak_mb = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
 
     import json
 
@@ -105,14 +107,17 @@ def main(argv=None):
     print(f"cell: {report['cell']['name']}: {report['cell']['passes']} passes, {n} tool poses, "
           f"robot {report['cell']['robot']}; plan exit status {status}")
     print(f"{'stage':<12} {'seconds':>9} {'us/pose':>9}")
+    beside = {"checks": "this process", "analysis": "2nd process, with its figures and the CSVs",
+              "html": "3rd process: joint figures, view.html; then report.html", "exports": "after the checks"}
     for k, v in stages.items():
         if k != "total":
-            print(f"{k:<12} {v:9.3f} {1e6 * v / n:9.2f}")
+            print(f"{k:<12} {v:9.3f} {1e6 * v / n:9.2f}" + (f"   wall, side by side: {beside[k]}" if k in beside else ""))
     print(f"{'end-to-end':<12} {end_to_end:9.3f} {1e6 * end_to_end / n:9.2f}")
-    print(f"peak memory  {peak_mb:.0f} MB")
+    print(f"peak memory  {peak_mb:.0f} MB (largest process)")
     ik = report["ik"]
-    print(f"IK (placo)   {ik['us_per_waypoint_total']:.2f} us/pose total, {ik['us_per_waypoint_solve']:.2f} solve, "
-          f"{ik['iterations_per_waypoint']:.2f} iterations/pose, max error {ik['max_position_error_m'] * 1e3:.5f} mm / "
+    print(f"IK (placo)   stage {1e6 * stages['ik'] / n:.2f} us/pose wall (two halves, one per core); per pose "
+          f"{ik['us_per_waypoint_total']:.2f} us of solver time ({ik['us_per_waypoint_solve']:.2f} solve), "
+          f"{ik['iterations_per_waypoint']:.2f} iterations, max error {ik['max_position_error_m'] * 1e3:.5f} mm / "
           f"{math.degrees(ik['max_axis_error_rad']):.5f} deg")
 
     if not args.no_reference:
