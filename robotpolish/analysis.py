@@ -800,18 +800,25 @@ def _accumulate(acc, ii, zh, rho2h, dth, r, half, h, rate, k, areap, tool_edges)
         return
     # radial interference; the tool's end faces cut the contact line: a node is shared by a
     # linear ramp over one grid step there (not counted whole or not at all)
-    delta = (r - np.sqrt(np.maximum(rho2h, 0.0))) * np.clip((half - np.abs(zh)) / h + 0.5, 0.0, 1.0)
+    delta = r - np.sqrt(np.maximum(rho2h, 0.0))
+    az = np.abs(zh)
+    end = np.flatnonzero(az > half - 0.5 * h)  # the ramp is 1 elsewhere
+    if len(end):
+        delta[end] *= np.clip((half - az[end]) / h + 0.5, 0.0, 1.0)
     w = delta * dth
     lo = int(ii.min())
     jj = ii - lo
     n = int(jj.max()) + 1
-    removal[lo:lo + n] += np.bincount(jj, weights=w * rate, minlength=n)
+    removal[lo:lo + n] += np.bincount(jj, weights=w, minlength=n) * rate
     ctime[lo:lo + n] += np.bincount(jj, weights=dth * (delta > 0), minlength=n)
     nz = len(tool_wear)
     # the tool-wear bin of each hit (uniform bins; hits beyond the end edges go to the end bins)
     e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
     zb = np.clip(np.floor((zh - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
-    tool_wear += np.bincount(zb, weights=w * areap[ii], minlength=nz) * k
+    if np.isscalar(areap):  # the same area at every node (a plane)
+        tool_wear += np.bincount(zb, weights=w, minlength=nz) * (k * areap)
+    else:
+        tool_wear += np.bincount(zb, weights=w * areap[ii], minlength=nz) * k
 
 
 def _stencil_affine(affine, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp, step_maj, step_min, validp,
@@ -945,6 +952,9 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     areap = np.zeros((nap, nbp))
     areap[pad:pad + na, pad:pad + nb] = grid.area
     areap = areap.ravel()
+    area_v = grid.area[grid.valid]
+    if len(area_v) and np.ptp(area_v) <= 1e-12 * area_v.max():
+        areap = float(area_v[0])  # hits are on valid nodes only: one area for all
     ia, ib = np.clip(ia, 0, na - 1), np.clip(ib, 0, nb - 1)
     removal = np.zeros(nap * nbp)
     ctime = np.zeros(nap * nbp)
