@@ -837,7 +837,9 @@ def _collision_inputs(cm, trajectory, tol: Tolerances):
     Q, T, src, bound, n_sub = collision_configurations(trajectory.q, trajectory.t, R, tol.collision_spacing_m)
     W = _pair_weights(cm, R)
     dQ = np.abs(np.diff(Q, axis=0))
-    M = np.vstack([np.zeros((1, len(cm.pairs))), np.cumsum(dQ @ W, axis=0)]).T.copy()  # (n_pairs, M)
+    M = np.empty((len(cm.pairs), len(Q)))  # (n_pairs, M), built row-major (no transposed copy)
+    M[:, 0] = 0.0
+    np.cumsum(W.T @ dQ.T, axis=1, out=M[:, 1:])
     return R, Q, T, src, bound, n_sub, M
 
 
