@@ -50,6 +50,7 @@ import heapq
 import logging
 import math
 import time
+from bisect import bisect_left
 from dataclasses import dataclass, field, replace
 
 import coal
@@ -796,7 +797,7 @@ def _advance(cm, Q, M, pairs, spacing: float):
             mv = rows[p]
             target = mv[k] + (dist if dist > spacing else spacing)
             # the first configuration whose motion bound reaches the target (usually the next one)
-            nk = k + 1 if mv[k + 1] >= target else int(M[p].searchsorted(target, side="left"))
+            nk = k + 1 if mv[k + 1] >= target else bisect_left(mv, target, k + 1)
             push(heap, (nk if nk < last else last, p))
     for p in ek:
         i = int(np.argmin(ed[p]))
