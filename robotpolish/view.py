@@ -48,6 +48,8 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
+from .errors import RobotpolishError
+
 log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 25.0  # [frames/s] animation frame rate cap
@@ -433,9 +435,15 @@ def _animation_command(joint_path: dict, poses: np.ndarray, times: np.ndarray) -
 
 
 def _main_min_js() -> str:
-    import meshcat
+    """meshcat's viewer bundle, found without importing meshcat (its import pulls in IPython,
+    tornado and zmq: ~0.15 s)."""
+    import importlib.util
 
-    return (Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
+    spec = importlib.util.find_spec("meshcat")
+    if spec is None or not spec.submodule_search_locations:
+        raise RobotpolishError("meshcat is not installed: pip install meshcat")
+    root = Path(list(spec.submodule_search_locations)[0])
+    return (root / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
 
 
 def encode_commands(commands: Iterable[dict]) -> list[str]:
