@@ -750,6 +750,10 @@ def _forked_advance(pairs):
     return _advance(a["cm"], Q, M, pairs, a["tol"].collision_spacing_m)
 
 
+#: a mesh workpiece's convex-hull distance at least this [m] stands for its mesh distance in the
+#: clearance pass (a lower bound, cheaper); closer, the mesh distance is computed
+_HULL_TRUST_M = 4e-3
+
 #: a distance above this margin [m] is trusted to clear a pair without a collision query (coal's
 #: distance and collision queries may disagree on grazing contacts; 0.064 mm was seen)
 _DISTANCE_TRUST_M = 1e-4
@@ -781,15 +785,29 @@ def _advance(cm, Q, M, pairs, spacing: float):
     n = 0
     pop, push = heapq.heappop, heapq.heappush
     placed = -1
+    # pairs with a mesh workpiece: the distance to its convex hull where that is at least
+    # _HULL_TRUST_M (a lower bound, so the advancement stays conservative), else the mesh's
+    hull = {}
+    if cm.workpiece_hull is not None:
+        hull = {int(p): (b if a == cm._workpiece else a) for p in pairs for a, b in [cm.pairs[int(p)]]
+                if cm._workpiece in (a, b)}
     while heap:  # (configuration, pair) in order: each configuration's pairs come out together
         k, p = pop(heap)
         if k != placed:
             upd(m, d, gm, ddata, Q[k])
             placed = k
-        r = dreq[p]  # reset_gjk_guesses, inline
-        r.cached_gjk_guess = _GJK_GUESS
-        r.cached_support_func_guess = _GJK_HINT
-        dist = dist_of(gm, ddata, p).min_distance
+        if p in hull:
+            dist = cm.hull_distance(hull[p], ddata)
+            if dist < _HULL_TRUST_M:
+                r = dreq[p]
+                r.cached_gjk_guess = _GJK_GUESS
+                r.cached_support_func_guess = _GJK_HINT
+                dist = dist_of(gm, ddata, p).min_distance
+        else:
+            r = dreq[p]  # reset_gjk_guesses, inline
+            r.cached_gjk_guess = _GJK_GUESS
+            r.cached_support_func_guess = _GJK_HINT
+            dist = dist_of(gm, ddata, p).min_distance
         n += 1
         ek[p].append(k)
         ed[p].append(dist)
@@ -871,8 +889,12 @@ def _process_contact(cm, trajectory, R, tol: Tolerances):
         while i < len(link):
             k = int(link[i])
             pin.updateGeometryPlacements(m, d, gm, ddata, trajectory.q[k])
-            reset_gjk_guesses(ddata.distanceRequests, (p,))
-            dist = float(pin.computeDistance(gm, ddata, p).min_distance)
+            dist = -np.inf
+            if cm.workpiece_hull is not None:  # a lower bound, enough where it is far (see _advance)
+                dist = cm.hull_distance(cm._abrasive, ddata)
+            if dist < tol.collision_spacing_m + _HULL_TRUST_M:
+                reset_gjk_guesses(ddata.distanceRequests, (p,))
+                dist = float(pin.computeDistance(gm, ddata, p).min_distance)
             if dist < tol.collision_spacing_m:
                 depth_link.append((k, cm.process_interference(trajectory.q[k])))
             free = dist - tol.collision_spacing_m - _DISTANCE_TRUST_M

@@ -94,6 +94,9 @@ class CellModel:
     _collision_results: list = field(default=None, repr=False)  # live references into collision_data
     _distance_results: list = field(default=None, repr=False)  # live references into _distance_data
     _visual_extras: tuple = field(default=(), repr=False)  # (name, joint, frame, placement, shape, colour)
+    #: convex hull of a mesh workpiece (None otherwise): its distance to a body is a lower bound of
+    #: the mesh's (the hull contains the mesh), ~20x cheaper to compute; see :meth:`hull_distance`
+    workpiece_hull: object = field(default=None, repr=False)
     _visual: list = field(default_factory=list, repr=False)  # the visual model once loaded
 
     @property
@@ -209,6 +212,14 @@ class CellModel:
         a = Wi[:3, :3] @ T[:3, 2]
         tool = self.cell.tool
         return _interference(self.cell.workpiece.surface, c, a, tool.radius, tool.length / 2, self)
+
+    def hull_distance(self, geometry: int, gdata: pin.GeometryData) -> float:
+        """Distance [m] from geometry ``geometry`` to the convex hull of a mesh workpiece: a lower
+        bound of its distance to the mesh (the hull contains the mesh; equal on convex parts),
+        ~20x cheaper. Placements from ``gdata`` (``pin.updateGeometryPlacements`` first)."""
+        go = self.collision_model.geometryObjects[geometry]
+        return float(coal.distance(self.workpiece_hull, _to_coal(gdata.oMg[self._workpiece]), go.geometry,
+                                   _to_coal(gdata.oMg[geometry]), coal.DistanceRequest(), coal.DistanceResult()))
 
     def _mesh_interference(self) -> float:
         gm, gd = self.collision_model, self.collision_data
@@ -452,6 +463,10 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
 
     # Workpiece as its surface, in the world frame.
     shape, local = _workpiece_shape(cell.workpiece.surface, cell.length_scale)
+    hull = None
+    if isinstance(shape, coal.BVHModelBase):
+        shape.buildConvexHull(True, "Qt")
+        hull = shape.convex
     workpiece = add("workpiece", 0, world_frame, _se3(cell.workpiece.pose) * local, shape, _COLOURS["workpiece"])
     obstacle_ids = [add(f"obstacle:{o.name}", 0, world_frame, _se3(o.pose), _obstacle_shape(o, cell.length_scale),
                         _COLOURS["obstacle"]) for o in cell.obstacles]
@@ -504,7 +519,7 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
     return CellModel(cell, robot, text, model, data, collision_model, collision_data, tcp,
                      pairs, kinds, pair_names, geo_names, TCP_FRAME, distance_data, process, checked,
                      abrasive, workpiece, list(collision_data.collisionResults),
-                     list(distance_data.distanceResults), tuple(visual_extras))
+                     list(distance_data.distanceResults), tuple(visual_extras), hull)
 
 
 def _bracket(mount: Pose, z0: float, z1: float, spindle_radius: float):

@@ -228,3 +228,32 @@ def test_workpiece_out_of_reach(tmp_path):
     cm = build_cell_model(make_cell(tmp_path, "ur5", workpiece={"xyz": [3000, 0, 0]}))
     problems = home_check(cm)
     assert len(problems) == 1 and "out of reach" in problems[0]
+
+
+def test_mesh_workpiece_hull_distance_is_a_tight_lower_bound():
+    from conftest import CELLS
+    from robotpolish.ik import solve_toolpath
+    from robotpolish.toolpath import build_toolpath
+
+    cell = load_cell(CELLS / "knee.yaml")
+    cm = build_cell_model(cell)
+    assert cm.workpiece_hull is not None
+    tp = build_toolpath(cell)
+    jp = solve_toolpath(cm, tp, loop_time=cell.process.loop_time)
+    gd = pin.GeometryData(cm.collision_model)
+    pairs = [p for p, (a, b) in enumerate(cm.pairs) if cm._workpiece in (a, b) and cm.pair_kinds[p] != "process"]
+    gaps = {}
+    for q in np.vstack([pj.q[::97] for pj in jp.passes]):
+        pin.updateGeometryPlacements(cm.model, cm.data, cm.collision_model, gd, q)
+        for p in pairs:
+            a, b = cm.pairs[p]
+            body = b if a == cm._workpiece else a
+            exact = pin.computeDistance(cm.collision_model, gd, p).min_distance
+            hull = cm.hull_distance(body, gd)
+            assert hull <= exact + 2e-6 * max(1.0, exact)  # the hull contains the mesh (GJK to ~1e-6)
+            if exact < 0.05:
+                gaps[cm.pair_names[p]] = max(gaps.get(cm.pair_names[p], 0.0), exact - hull)
+    # the condyle patch is convex: near it the hull is the surface
+    assert ("tool:holder", "workpiece") in gaps and max(gaps.values()) < 1e-5, gaps
+    plane = build_cell_model(load_cell(CELLS / "plate.yaml"))
+    assert plane.workpiece_hull is None
