@@ -313,6 +313,28 @@ def _bvh(V: np.ndarray, F: np.ndarray) -> coal.BVHModelOBBRSS:
     return b
 
 
+def _convex_hull(bvh) -> coal.Convex | None:
+    """The convex hull of a mesh as a coal convex, or None when the mesh is flat (qhull through
+    scipy: a degenerate input raises there, where coal's own hull would crash)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    V = np.asarray(bvh.vertices(), dtype=float)
+    try:
+        h = ConvexHull(V)
+    except (QhullError, ValueError):
+        return None
+    keep = np.unique(h.simplices)
+    index = np.full(len(V), -1)
+    index[keep] = np.arange(len(keep))
+    tris = coal.StdVec_Triangle()
+    for a, b, c in index[h.simplices]:
+        tris.append(coal.Triangle(int(a), int(b), int(c)))
+    pts = coal.StdVec_Vec3s()
+    for v in V[keep]:
+        pts.append(v)
+    return coal.Convex(pts, tris)
+
+
 def _workpiece_shape(spec: SurfaceSpec, length_scale: float) -> tuple[coal.CollisionGeometry, pin.SE3]:
     """Collision shape of the workpiece surface and its placement in the part frame."""
     if spec.type == "plane":
@@ -463,10 +485,7 @@ def build_cell_model(cell: Cell, robot: RobotDefinition | None = None) -> CellMo
 
     # Workpiece as its surface, in the world frame.
     shape, local = _workpiece_shape(cell.workpiece.surface, cell.length_scale)
-    hull = None
-    if isinstance(shape, coal.BVHModelBase):
-        shape.buildConvexHull(True, "Qt")
-        hull = shape.convex
+    hull = _convex_hull(shape) if isinstance(shape, coal.BVHModelBase) else None
     workpiece = add("workpiece", 0, world_frame, _se3(cell.workpiece.pose) * local, shape, _COLOURS["workpiece"])
     obstacle_ids = [add(f"obstacle:{o.name}", 0, world_frame, _se3(o.pose), _obstacle_shape(o, cell.length_scale),
                         _COLOURS["obstacle"]) for o in cell.obstacles]
