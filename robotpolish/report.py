@@ -4,8 +4,9 @@
 
 - ``report.html``: the cell summary, the check results (green / red), the metrics table and
   the figures, as relative ``<img src="...png">`` links (the folder is the unit you copy).
-- ``joint_positions.png``, ``joint_velocities.png``, ``joint_accelerations.png``: each joint
-  over time [deg, deg/s, deg/s^2] against its limits; link moves shaded grey.
+- ``joint_positions.png``: each joint over time [deg] against its limits; ``joint_velocities.png``,
+  ``joint_accelerations.png``: every joint's ``|value| / limit`` [%] on one plot against 100 %
+  (each joint's own plot [deg/s, deg/s^2] when no limits are given); link moves shaded grey.
 - ``rate.png``: ``du/dt * loop_time`` over the polishing samples (1 = the paper's "u
   proportional to time"), with the ±1 % band.
 - extra figures given as ``(title, png_path)`` pairs (wear, covering, removal from the analysis
@@ -194,6 +195,47 @@ def joint_figure(path: Path, trajectory, values: np.ndarray, unit: str, title: s
     return path
 
 
+def peak_envelope(x: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS // 2) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` reduced to the largest ``y`` of each of about ``max_points`` buckets of
+    consecutive samples (at its own ``x``): the upper envelope, every peak kept."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = len(y)
+    if n <= max_points:
+        return x, y
+    size = -(-n // max_points)
+    m = -(-n // size)
+    yy = np.pad(y, (0, m * size - n), constant_values=-np.inf).reshape(m, size)
+    k = np.minimum(np.arange(m) * size + yy.argmax(axis=1), n - 1)
+    return x[k], y[k]
+
+
+def ratio_figure(path: Path, trajectory, values: np.ndarray, limit: np.ndarray, title: str) -> Path:
+    """Every joint on one plot: ``|values| / limit`` [%] over time (its upper envelope), against
+    100 % (the limit); link moves shaded grey. One axes instead of one per joint: a look at how
+    close each joint comes to its limit, and when."""
+    plt = _pyplot()
+    t = np.asarray(trajectory.t, float)
+    fig, ax = plt.subplots(figsize=(11, 3.6))
+    _shade_links(ax, t, trajectory.pass_index)
+    ratio = 100.0 * np.abs(np.asarray(values, float)) / np.asarray(limit, float)
+    colours = ["#1f5fa8", "#e07b00", "#2e8b57", "#b03a2e", "#7d3c98", "#5d6d7e", "#17a589", "#a04000"]
+    for j, name in enumerate(trajectory.joint_names):
+        ax.plot(*peak_envelope(t, ratio[:, j]), lw=0.8, color=colours[j % len(colours)],
+                label=f"{name} (peak {ratio[:, j].max():.0f} %)")
+    ax.axhline(100.0, color="#c0392b", ls="--", lw=1)
+    ax.set_ylim(0, max(105.0, 1.05 * float(ratio.max())))
+    ax.set_xlim(float(t[0]), float(t[-1]))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("% of the limit")
+    ax.set_title(title + " (red: the limit; grey: link moves)", fontsize=10)
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, frameon=False)
+    fixed_layout(fig, left=0.75, right=2.3, top=0.4, bottom=0.55)
+    fig.savefig(path, dpi=FIGURE_DPI, pil_kwargs=PNG_OPTIONS)
+    plt.close(fig)
+    return path
+
+
 def rate_figure(path: Path, trajectory, loop_time: float) -> Path:
     """``du/dt * loop_time`` over the polishing samples against 1 and the ±1 % band."""
     plt = _pyplot()
@@ -230,10 +272,13 @@ def standard_figures(out_dir: Path, trajectory, limits, loop_time: float) -> lis
                                          None if upper is None else deg(upper))),
         ("Joint velocities", joint_figure(out_dir / "joint_velocities.png", trajectory, deg(qd), "deg/s",
                                           "Joint velocities", None if vel is None else -deg(vel),
-                                          None if vel is None else deg(vel))),
+                                          None if vel is None else deg(vel)) if vel is None else
+         ratio_figure(out_dir / "joint_velocities.png", trajectory, qd, vel, "Joint speeds, |velocity| / limit")),
         ("Joint accelerations", joint_figure(out_dir / "joint_accelerations.png", trajectory, deg(qdd), "deg/s²",
                                              "Joint accelerations", None if acc is None else -deg(acc),
-                                             None if acc is None else deg(acc))),
+                                             None if acc is None else deg(acc)) if acc is None else
+         ratio_figure(out_dir / "joint_accelerations.png", trajectory, qdd, acc,
+                      "Joint accelerations, |acceleration| / limit")),
         ("Time proportionality", rate_figure(out_dir / "rate.png", trajectory, loop_time)),
     ]
 

@@ -78,3 +78,16 @@ def test_rate_ratio_is_one_at_constant_rate():
     tt, r = rate_ratio(tr, 0.5)
     assert len(tt) == int((pi >= 0).sum()) and np.allclose(r, 1.0)
     assert runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
+
+
+def test_peak_envelope_keeps_every_bucket_maximum():
+    from robotpolish.report import peak_envelope
+
+    rng = np.random.default_rng(2)
+    x = np.arange(100_001) * 0.008
+    y = np.abs(rng.normal(size=len(x)))
+    y[54_321] = 50.0
+    xe, ye = peak_envelope(x, y, 1000)
+    assert len(xe) <= 1000 and ye.max() == 50.0 and xe[np.argmax(ye)] == x[54_321]
+    size = -(-len(y) // 1000)
+    np.testing.assert_array_equal(ye, [y[i:i + size].max() for i in range(0, len(y), size)])
