@@ -412,6 +412,19 @@ COMMANDS = {"toolpath": cmd_toolpath, "plan": cmd_plan, "check": cmd_check, "vie
             "robots": cmd_robots}
 
 
+def _one_blas_thread():
+    """BLAS (OpenBLAS under numpy and scipy) on one thread: the stages already run in processes
+    side by side, one per core, and BLAS threads on top of them only compete for the cores (its
+    matrices here are small; its idle threads spin)."""
+    import contextlib
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def main(argv=None) -> int:
     parser = get_argument_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -424,7 +437,8 @@ def main(argv=None) -> int:
         return 2
     command = "robotpolish " + " ".join(shlex.quote(a) for a in argv)
     try:
-        return COMMANDS[args.command](args, command)
+        with _one_blas_thread():
+            return COMMANDS[args.command](args, command)
     except RobotpolishError as exc:
         print(f"robotpolish: error: {exc}", file=sys.stderr)
         return exc.exit_status
