@@ -62,7 +62,7 @@ from scipy.interpolate import CubicSpline
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Tolerances", "Verification", "verify", "lever_arms", "collision_configurations"]
+__all__ = ["Tolerances", "Verification", "verify", "lever_arms", "interval_motion_bounds", "collision_configurations"]
 
 
 @dataclass(frozen=True)
@@ -185,14 +185,10 @@ def _unit(v):
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
 
-def _tcp_poses(cm, Q) -> np.ndarray:
-    """(n, 4, 4) TCP poses for joint rows ``Q`` (n, nq) [rad]: ``cm.tcp_poses`` vectorised over the rows.
-
-    The model's own joint placements and axes, composed for all rows at once (revolute joints);
-    checked against Pinocchio (``cm.tcp_poses``) on a few rows, which it falls back to for other
-    joint types or any disagreement above 1e-12 m / rad.
-    """
-    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+def _joint_frames(cm, Q):
+    """World rotations (n, 3, 3) and origins (n, 3) of every joint of the model for joint rows
+    ``Q`` (n, nq) [rad], composed for all rows at once (revolute joints: the model's own joint
+    placements and axes); None for other joint types. Index 0 is the world."""
     m = cm.model
     axes = []
     for j in m.joints[1:]:
@@ -202,10 +198,7 @@ def _tcp_poses(cm, Q) -> np.ndarray:
         elif name == "JointModelRevoluteUnaligned" and j.nq == 1:
             axes.append(np.asarray(j.extract().axis, dtype=float))
         else:
-            return cm.tcp_poses(Q)
-    if len(Q) < 16:
-        return cm.tcp_poses(Q)
-    frame = m.frames[cm.tcp_frame]
+            return None
     n = len(Q)
     Rs = [np.broadcast_to(np.eye(3), (n, 3, 3))]
     ps = [np.zeros((n, 3))]
@@ -221,6 +214,23 @@ def _tcp_poses(cm, Q) -> np.ndarray:
         # A Rot(a, th) = A + sin(th) A K + (1 - cos(th)) A K^2 (Rodrigues)
         Rs.append((A2 + np.repeat(np.sin(th), 3)[:, None] * (A2 @ K)
                    + np.repeat(1.0 - np.cos(th), 3)[:, None] * (A2 @ (K @ K))).reshape(n, 3, 3))
+    return Rs, ps
+
+
+def _tcp_poses(cm, Q) -> np.ndarray:
+    """(n, 4, 4) TCP poses for joint rows ``Q`` (n, nq) [rad]: ``cm.tcp_poses`` vectorised over the rows.
+
+    :func:`_joint_frames` and the TCP frame's placement; checked against Pinocchio
+    (``cm.tcp_poses``) on a few rows, which it falls back to for other joint types or any
+    disagreement above 1e-12 m / rad.
+    """
+    Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+    frames = _joint_frames(cm, Q) if len(Q) >= 16 else None
+    if frames is None:
+        return cm.tcp_poses(Q)
+    Rs, ps = frames
+    frame = cm.model.frames[cm.tcp_frame]
+    n = len(Q)
     jf = frame.parentJoint
     out = np.zeros((n, 4, 4))
     F2 = Rs[jf].reshape(-1, 3)
@@ -700,20 +710,71 @@ def _pair_weights(cm, R: np.ndarray) -> np.ndarray:
     return W
 
 
-def collision_configurations(q: np.ndarray, t: np.ndarray, R: np.ndarray, spacing: float):
+def interval_motion_bounds(cm, q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(m-1, n_geometries) upper bound of the path length of every point of every geometry over
+    each sample interval of ``q`` (m, nq) [rad], joints moving linearly between samples [m].
+
+    The smaller of two bounds, each of which holds for any point and any part of the interval (a
+    fraction ``f`` of the interval moves a point at most ``f`` times the bound):
+
+    - the lever-arm bound ``sum_j |dq_j| R[j, g]``;
+    - the chord bound from the geometry's joint frames at the two samples, ``|d origin| + rho
+      |dR|_2`` (``rho``: the geometry's largest distance from the joint origin), plus ``1.5 K``
+      for the bend of the path, where ``K = (sum_j |dq_j|)^2 max_j R[j, g]`` bounds its second
+      derivative. It is the tighter one where joints move together (the lever arms add up
+      every joint's worst case).
+    """
+    dq = np.abs(np.diff(q, axis=0))
+    G = dq @ R
+    if len(dq) == 0:
+        return G
+    frames = _joint_frames(cm, np.ascontiguousarray(q, dtype=float))
+    if frames is None:
+        return G
+    Rs, ps = frames
+    s1 = dq.sum(axis=1)
+    chord = {}
+    for g, go in enumerate(cm.collision_model.geometryObjects):
+        j = go.parentJoint
+        if j == 0:
+            continue
+        if j not in chord:
+            chord[j] = (np.linalg.norm(np.diff(ps[j], axis=0), axis=1),
+                        np.linalg.norm(np.diff(Rs[j], axis=0), axis=(1, 2)) / math.sqrt(2.0))  # |dR|_2
+        d_origin, d_rot = chord[j]
+        K = s1 * s1 * R[:, g].max()
+        G[:, g] = np.minimum(G[:, g], d_origin + _farthest_from_joint(go) * d_rot + 1.5 * K)
+    return G
+
+
+def _farthest_from_joint(go) -> float:
+    """Largest distance of a geometry's points from its parent joint's origin [m] (bound)."""
+    g = go.geometry
+    if isinstance(g, coal.ConvexBase) and hasattr(g, "points"):
+        P = np.asarray(g.points(), dtype=float).reshape(-1, 3) if callable(g.points) else np.asarray(g.points)
+        return float(np.linalg.norm(P @ go.placement.rotation.T + go.placement.translation, axis=1).max())
+    c, rad = _reach_of(go)
+    return float(np.linalg.norm(c)) + rad
+
+
+def collision_configurations(q: np.ndarray, t: np.ndarray, R: np.ndarray, spacing: float, G: np.ndarray | None = None):
     """Configurations at which collisions are checked: the samples and linear subdivisions.
 
     Args:
         q: (m, nq) exported samples [rad]; t: (m,) times [s].
         R: lever arms from :func:`lever_arms` (nq, n_geometries) [m].
         spacing: largest motion of any body point between consecutive configurations [m].
+        G: per-interval motion bounds of the geometries (:func:`interval_motion_bounds`); default
+            the lever-arm bound ``|dq| @ R``.
 
     Returns:
         Q (M, nq) [rad], T (M,) [s], source (M,) index of the sample interval start,
         bound (m-1,) motion bound of each sample interval [m], n_sub (m-1,) subdivisions.
     """
     dq = np.abs(np.diff(q, axis=0))
-    bound = (dq @ R).max(axis=1) if len(dq) else np.zeros(0)
+    if G is None:
+        G = dq @ R
+    bound = G.max(axis=1) if len(dq) else np.zeros(0)
     n_sub = np.maximum(np.ceil(bound / spacing).astype(int), 1)
     k = np.repeat(np.arange(len(dq)), n_sub)
     start = np.cumsum(n_sub) - n_sub
@@ -853,12 +914,19 @@ def _collision_inputs(cm, trajectory, tol: Tolerances):
     """Lever arms, collision configurations (:func:`collision_configurations`) and the cumulative
     motion bound of each pair over them, ``M`` (n_pairs, n_configurations) [m]."""
     R = lever_arms(cm)
-    Q, T, src, bound, n_sub = collision_configurations(trajectory.q, trajectory.t, R, tol.collision_spacing_m)
+    G = interval_motion_bounds(cm, trajectory.q, R)
+    Q, T, src, bound, n_sub = collision_configurations(trajectory.q, trajectory.t, R, tol.collision_spacing_m, G)
+    # relative motion of each pair per sample interval: the lever-arm bound without the joints the
+    # two bodies share, or the sum of the two bodies' own bounds (one of them 0 for a fixed body)
     W = _pair_weights(cm, R)
-    dQ = np.abs(np.diff(Q, axis=0))
+    dq = np.abs(np.diff(trajectory.q, axis=0))
+    a = np.array([i for i, _ in cm.pairs], dtype=int)
+    b = np.array([k for _, k in cm.pairs], dtype=int)
+    dM = np.minimum((W.T @ dq.T), (G[:, a] + G[:, b]).T)  # (n_pairs, m-1)
+    # within an interval split in n parts each part moves at most 1/n of the interval's bound
     M = np.empty((len(cm.pairs), len(Q)))  # (n_pairs, M), built row-major (no transposed copy)
     M[:, 0] = 0.0
-    np.cumsum(W.T @ dQ.T, axis=1, out=M[:, 1:])
+    np.cumsum(np.repeat(dM / n_sub, n_sub, axis=1), axis=1, out=M[:, 1:])
     return R, Q, T, src, bound, n_sub, M
 
 

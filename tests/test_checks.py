@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from robotpolish.cell import load_cell
-from robotpolish.checks import Tolerances, collision_configurations, lever_arms, verify
+from robotpolish.checks import Tolerances, collision_configurations, interval_motion_bounds, lever_arms, verify
 from robotpolish.plan import plan_cell
 from robotpolish.timing import JointLimits
 
@@ -65,17 +65,35 @@ def test_collision_spacing_bounds_every_body(plate):
     d = v.checks["collision"]["details"]
     assert d["max_motion_between_checks_m"] <= Tolerances().collision_spacing_m + 1e-12
     assert d["configurations_checked"] > len(r.trajectory)
-    # the lever-arm bound is conservative: measured motion of every geometry <= bound
+    # the motion bounds hold: the path length of points of every geometry (its origin and the
+    # corners of its box), measured along each interval, <= the bound; the bound <= the lever arms'
     cm = r.cell_model
     R = lever_arms(cm)
-    Q, _, _, _, _ = collision_configurations(r.trajectory.q[:400], r.trajectory.t[:400], R, 2e-3)
+    gos = cm.collision_model.geometryObjects
+    corners = []
+    for go in gos:
+        go.geometry.computeLocalAABB()
+        lo, hi = np.asarray(go.geometry.aabb_local.min_), np.asarray(go.geometry.aabb_local.max_)
+        corners.append(np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+                                + [np.zeros(3)]))
     gd = pin.GeometryData(cm.collision_model)
-    for a, b in zip(Q[:-1], Q[1:]):
-        pin.updateGeometryPlacements(cm.model, cm.data, cm.collision_model, gd, a)
-        pa = np.array([M.translation.copy() for M in gd.oMg])
-        pin.updateGeometryPlacements(cm.model, cm.data, cm.collision_model, gd, b)
-        pb = np.array([M.translation.copy() for M in gd.oMg])
-        assert np.all(np.linalg.norm(pb - pa, axis=1) <= np.abs(b - a) @ R + 1e-12)
+    pol = int(np.argmax(r.trajectory.pass_index >= 0))
+    for a, b in ((0, 300), (pol - 100, pol + 200)):  # a link move from home, the start of a pass
+        q = r.trajectory.q[a:b]
+        G = interval_motion_bounds(cm, q, R)
+        assert np.all(G <= np.abs(np.diff(q, axis=0)) @ R + 1e-15)
+        for i in range(len(q) - 1):
+            pts = []
+            for s in np.linspace(0.0, 1.0, 9):
+                pin.updateGeometryPlacements(cm.model, cm.data, cm.collision_model, gd, q[i] + s * (q[i + 1] - q[i]))
+                pts.append([c @ gd.oMg[g].rotation.T + gd.oMg[g].translation for g, c in enumerate(corners)])
+            pts = np.array(pts)  # (9, n_geometries, 9 points, 3)
+            length = np.linalg.norm(np.diff(pts, axis=0), axis=-1).sum(axis=0).max(axis=1)
+            assert np.all(length <= G[i] + 1e-12), (i, np.flatnonzero(length > G[i] + 1e-12))
+    # and the tighter bound matters: the tool's is about its real path, a fraction of the lever arms'
+    q = r.trajectory.q[pol:pol + 2000]
+    tool = [g for g, name in enumerate(cm.geometry_names) if name == "tool:holder"][0]
+    assert interval_motion_bounds(cm, q, R)[:, tool].sum() < 0.5 * (np.abs(np.diff(q, axis=0)) @ R)[:, tool].sum()
 
 
 def test_collision_check_agrees_with_pinocchio(plate):
@@ -238,7 +256,9 @@ def test_cleared_pairs_give_the_verdict_of_computecollisions_at_every_configurat
     for name in ("failing/spindle_hits_part.yaml", "failing/obstacle.yaml"):
         r, v = _planned(name)
         cm = r.cell_model
-        Q, _, _, _, _ = collision_configurations(r.trajectory.q, r.trajectory.t, lever_arms(cm), 2e-3)
+        R = lever_arms(cm)
+        Q, _, _, _, _ = collision_configurations(r.trajectory.q, r.trajectory.t, R, 2e-3,
+                                                 interval_motion_bounds(cm, r.trajectory.q, R))
         gd = pin.GeometryData(cm.collision_model)
         for p in np.flatnonzero(np.array(cm.pair_kinds) == "process"):
             gd.deactivateCollisionPair(int(p))
