@@ -37,9 +37,15 @@ between samples:
 Spacing rule: between two configurations ``q_a``, ``q_b`` joined linearly, a point of a body carried
 by joint ``k`` moves at most ``sum_j |dq_j| * R_jg``, with ``R_jg`` an upper bound of the distance of
 the body from joint ``j``'s origin (which is on joint ``j``'s axis): the sum of the joint offsets from
-``j`` to ``k`` plus the body's bounding-sphere reach from joint ``k``. Each sample interval is
-subdivided into ``ceil(max_g bound / spacing)`` equal joint steps. For a self pair only the joints
-after the two bodies' common ancestor count (the distance is invariant under the common motion).
+``j`` to ``k`` plus the body's bounding-sphere reach from joint ``k``. Where joints move together
+this adds up every joint's worst case (the tool's bound was ~4x its real path on the benchmark),
+so the chord of joint ``k``'s own frame between the two samples is used where it is smaller:
+``|d origin| + rho |dR|_2 + 1.5 (sum_j |dq_j|)^2 max_j R_jg`` (``rho``: the body's farthest point
+from joint ``k``'s origin; the last term bounds the bend of the path), see
+:func:`interval_motion_bounds`. Each sample interval is subdivided into ``ceil(max_g bound /
+spacing)`` equal joint steps. A pair's relative motion is the smaller of the two bodies' bounds
+added and, for a self pair, the lever-arm bound over the joints after their common ancestor only
+(the distance is invariant under the common motion).
 
 Units: SI throughout: [m], [rad], [s].
 """
