@@ -107,8 +107,9 @@ def main(argv=None):
     print(f"cell: {report['cell']['name']}: {report['cell']['passes']} passes, {n} tool poses, "
           f"robot {report['cell']['robot']}; plan exit status {status}")
     print(f"{'stage':<12} {'seconds':>9} {'us/pose':>9}")
-    beside = {"checks": "this process", "analysis": "2nd process, with its figures and the CSVs",
-              "html": "3rd process: joint figures, view.html; then report.html", "exports": "after the checks"}
+    beside = {"checks": "this process", "analysis": "2nd process, with its figures",
+              "html": "3rd process: joint figures, the CSVs, view.html; then report.html",
+              "exports": "programs, after the checks"}
     for k, v in stages.items():
         if k != "total":
             print(f"{k:<12} {v:9.3f} {1e6 * v / n:9.2f}" + (f"   wall, side by side: {beside[k]}" if k in beside else ""))

@@ -209,27 +209,27 @@ def _limits(result) -> dict:
 
 
 def _analyse_and_draw(result, out):
-    """The second process of ``plan``: the analysis and its figures, then toolpath.csv and
-    joints.csv (written whatever the checks say), into ``out``; returns (analysis, [(title, path)])."""
+    """The second process of ``plan``: the analysis and its figures, drawn into ``out``;
+    returns (analysis, [(title, path)])."""
     from .analysis import analysis_figures
-    from .exporters.joint_csv import csv_text
-    from .outputs import write_toolpath_csv
     from .plan import analyse_result
 
     analysis = analyse_result(result)
-    figures = analysis_figures(analysis, out)
-    write_toolpath_csv(out / "toolpath.csv", result.toolpath)
-    (out / "joints.csv").write_text(csv_text(result.trajectory))
-    return analysis, figures
+    return analysis, analysis_figures(analysis, out)
 
 
 def _draw_and_view(result, out, receive):
-    """The third process of ``plan``: the joint and rate figures, then (once the checks have
-    sent their markers) ``view.html``; returns the figures [(title, path)]."""
+    """The third process of ``plan``: the joint and rate figures, toolpath.csv and joints.csv
+    (written whatever the checks say), then, once the checks have sent their markers,
+    ``view.html``; returns the figures [(title, path)]."""
+    from .exporters.joint_csv import csv_text
+    from .outputs import write_toolpath_csv
     from .report import standard_figures
     from .view import write_view_html
 
     figures = standard_figures(out, result.trajectory, _limits(result), result.cell.process.loop_time)
+    write_toolpath_csv(out / "toolpath.csv", result.toolpath)
+    (out / "joints.csv").write_text(csv_text(result.trajectory))
     write_view_html(out / "view.html", result.cell_model, result.trajectory, result.toolpath, markers=receive(),
                     title=f"robotpolish: {result.cell.name}")
     return figures
@@ -237,7 +237,7 @@ def _draw_and_view(result, out, receive):
 
 def _write_programs(tmp, cell, result, ok: bool, command: str) -> list[str]:
     """The programs of the cell's formats (joints.csv is written beside them, see
-    :func:`_analyse_and_draw`: the csv format adds trajectory.json); returns their names."""
+    :func:`_draw_and_view`: the csv format adds trajectory.json); returns their names."""
     from .exporters import ProgramInfo, export_program
     from .exporters._common import write_all
     from .exporters.joint_csv import json_text
@@ -269,8 +269,8 @@ def _write_programs(tmp, cell, result, ok: bool, command: str) -> list[str]:
 
 def cmd_plan(args, command: str) -> int:
     """Plan, check, analyse and write. After the timing three processes share the work: a second
-    one analyses, draws the analysis figures and writes toolpath.csv and joints.csv; a third draws
-    the joint and rate figures and then view.html (with the checks' markers); this one checks and
+    one analyses and draws the analysis figures; a third draws the joint and rate figures, writes
+    toolpath.csv and joints.csv and then view.html (with the checks' markers); this one checks and
     writes the programs. report.html and report.json come last."""
     import json
 
