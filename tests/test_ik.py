@@ -430,3 +430,17 @@ def test_two_halves_solve_every_pose_on_the_same_branch(plate_solution):
         assert a.branch.split(", spindle")[0] == b.branch.split(", spindle")[0]
         assert np.max(np.abs(a.q[0] - b.q[0])) < 0.05
     assert ik.solve_toolpath.__kwdefaults__["split"] is None and ik.SPLIT_MIN_WAYPOINTS > tp.n_poses
+
+
+def test_two_halves_are_the_same_without_fork(monkeypatch):
+    """One core (no fork): the second half runs after the first in this process, same result."""
+    from robotpolish import parallel
+
+    cm = cell_model("ur10")
+    tp = plate_toolpath(n_passes=5, loops=10)
+    forked = ik.solve_toolpath(cm, tp, loop_time=0.5, split=True)
+    monkeypatch.setattr(parallel, "can_fork", lambda: False)
+    inline = ik.solve_toolpath(cm, tp, loop_time=0.5, split=True)
+    for a, b in zip(forked.passes, inline.passes):
+        np.testing.assert_array_equal(a.q, b.q)
+        assert a.branch == b.branch
