@@ -19,7 +19,9 @@ between samples:
 * **limits**: joint position, velocity and acceleration at the exported samples (their ``q``,
   ``qd``, ``qdd`` columns), by finite differences of the exported ``q`` (a divided difference is a
   mean of the derivative, so an executable trajectory through the samples satisfies it exactly),
-  on a dense (>= 1 kHz) re-evaluation of the program's segments when given, and jumps
+  on the program's own segments when given (a pass at a constant rate by the exact extremes of
+  its cubic spline, times the rate; any segment beyond a limit, or with another time law,
+  re-evaluated at >= 1 kHz, which finds the first violation and counts them), and jumps
   (``|dq| <= v_max dt (1 + jump_rtol)`` between consecutive samples). Jerk is reported, and failed
   for link moves against the ruckig limit (third divided differences inside link moves, and
   ruckig's own phase jerks when the program is given). The rate (``u`` proportional to time) is
@@ -441,17 +443,61 @@ def _check_reach(cm, trajectory, toolpath, program, tol: Tolerances, reference=N
 # --------------------------------------------------------------------------- limits
 
 
-def _dense_segments(program, rate_hz: float):
-    """The program re-evaluated at >= ``rate_hz``, segment by segment (each segment's own law):
-    yields (t, q, qd, qdd)."""
+def _program_segments(program):
+    """(segment, its pass or link move) in program order."""
     pi = iter(program.passes)
     li = iter(program.links)
     for s in program.segments:
-        obj = next(pi) if s.kind == "pass" else next(li)
-        n = max(int(math.ceil((s.t1 - s.t0) * rate_hz)), 1)
-        tl = np.linspace(0.0, s.t1 - s.t0, n + 1)
-        q, qd, qdd = obj.at(tl)[:3]
-        yield s.t0 + tl, q, qd, qdd
+        yield s, (next(pi) if s.kind == "pass" else next(li))
+
+
+def _dense(s, obj, rate_hz: float):
+    """One segment re-evaluated at >= ``rate_hz`` by its own law: (t, q, qd, qdd)."""
+    n = max(int(math.ceil((s.t1 - s.t0) * rate_hz)), 1)
+    tl = np.linspace(0.0, s.t1 - s.t0, n + 1)
+    q, qd, qdd = obj.at(tl)[:3]
+    return s.t0 + tl, q, qd, qdd
+
+
+def _dense_segments(program, rate_hz: float):
+    """The program re-evaluated at >= ``rate_hz``, segment by segment: yields (t, q, qd, qdd)."""
+    for s, obj in _program_segments(program):
+        yield _dense(s, obj, rate_hz)
+
+
+def _exact_pass_peaks(tp):
+    """A pass timed at a constant rate (``u = u0 + rate t``): exactly, per joint, the range of
+    ``q`` [rad] and the largest ``|qd|`` [rad/s] and ``|qdd|`` [rad/s^2] (its cubic spline's
+    extremes, times the rate and its square). None for other time laws."""
+    law = getattr(tp, "law", None)
+    spline = getattr(tp, "spline", None)
+    if law is None or spline is None or len(law.s) != 2 or law.sd[0] != law.sd[1]:
+        return None
+    if abs(spline.x[0] - law.s[0]) > 1e-12 or abs(spline.x[-1] - law.s[-1]) > 1e-12:
+        return None
+    rate = float(law.sd[0])
+    qmin, qmax = _cubic_value_range(spline)
+    vpk, apk = _cubic_derivative_peaks(spline)
+    return qmin, qmax, vpk * rate, apk * rate * rate
+
+
+def _cubic_value_range(cs) -> tuple[np.ndarray, np.ndarray]:
+    """Exact smallest and largest value per column of a scipy ``CubicSpline`` (ends of every
+    piece and the roots of its derivative inside it)."""
+    c = cs.c  # (4, pieces, columns): c0 x^3 + c1 x^2 + c2 x + c3 on [0, h]
+    h = np.diff(cs.x)[:, None]
+    ends = np.concatenate([c[3], c[0] * h ** 3 + c[1] * h * h + c[2] * h + c[3]])
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    A, B, C = 3 * c[0], 2 * c[1], c[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = B * B - 4 * A * C
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        roots = [np.where(A != 0, (-B + sq) / (2 * A), -C / B), np.where(A != 0, (-B - sq) / (2 * A), -C / B)]
+    for x in roots:
+        inside = np.isfinite(x) & (x > 0) & (x < h) & (disc >= 0)
+        v = np.where(inside, ((c[0] * x + c[1]) * x + c[2]) * x + c[3], np.nan)
+        lo, hi = np.fmin(lo, np.nanmin(np.where(inside, v, np.inf), axis=0)), np.fmax(hi, np.nanmax(np.where(inside, v, -np.inf), axis=0))
+    return lo, hi
 
 
 def _cubic_derivative_peaks(cs) -> tuple[np.ndarray, np.ndarray]:
@@ -554,10 +600,23 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
         peak = {"position": -np.inf, "velocity": 0.0, "acceleration": 0.0}
         count = dict.fromkeys(peak, 0)
         first_bad = {}
-        points, t_lo, t_hi = 0, np.inf, -np.inf
-        for td, qd_, vd, ad in _dense_segments(program, max(tol.dense_rate_hz, 1000.0)):
+        points, sampled_s, exact = 0, 0.0, 0
+        rate_hz = max(tol.dense_rate_hz, 1000.0)
+        for seg, obj in _program_segments(program):
+            ex = _exact_pass_peaks(obj) if seg.kind == "pass" else None
+            if ex is not None:  # a pass at a constant rate: its exact extremes, sampled only if beyond a limit
+                qmin, qmax, vpk, apk = ex
+                worst = {"position": float(np.max(np.maximum(lo - qmin, qmax - hi))),
+                         "velocity": float(np.max(vpk / vmax)), "acceleration": float(np.max(apk / amax))}
+                if worst["position"] <= tol.position_limit_rad and max(worst["velocity"], worst["acceleration"]) \
+                        <= 1.0 + tol.limit_rtol:
+                    for kind, w in worst.items():
+                        peak[kind] = max(peak[kind], w)
+                    exact += 1
+                    continue
+            td, qd_, vd, ad = _dense(seg, obj, rate_hz)
             points += len(td)
-            t_lo, t_hi = min(t_lo, td[0]), max(t_hi, td[-1])
+            sampled_s += seg.t1 - seg.t0
             over = np.maximum(lo - qd_, qd_ - hi)
             for kind, worst, bad in (
                     ("position", over, over > tol.position_limit_rad),
@@ -585,7 +644,10 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
             violations.append({"time_s": seg.t0, "pass": -1, "segment": seg.name, "joint": names[j], "kind": "jerk",
                                "source": "ruckig", "value": float(pj[i, j]), "limit": float(jmax[j]), "count": 1,
                                "message": f"{names[j]} jerk {pj[i, j]:.6g} rad/s^3 beyond {jmax[j]:.6g} in {seg.name}"})
-        dense = {"checked": True, "rate_hz": float(points / max(t_hi - t_lo, 1e-12)), "points": int(points)}
+        dense = {"checked": True, "rate_hz": float(points / sampled_s) if sampled_s > 0 else None,
+                 "points": int(points), "exact_passes": int(exact),
+                 "note": "passes at a constant rate within the limits: the exact extremes of their splines; "
+                         "every other segment sampled at rate_hz"}
     # independent dense view of what is sent: a cubic spline through the exported samples (reported)
     interp = {}
     if len(t) >= 4:

@@ -55,8 +55,10 @@ def test_good_cells_pass_every_check(name):
     d0 = r.cell.tool.penetration
     assert abs(m["min_polishing_interference_m"] - d0) < 0.01e-3
     assert m["max_process_excess_m"] < 0.01e-3
-    # dense re-evaluation ran at >= 1 kHz and the waypoints were checked
-    assert v.checks["limits"]["details"]["dense"]["rate_hz"] >= 1000
+    # the passes (at a constant rate) were checked by their splines' exact extremes, the link moves
+    # re-evaluated at >= 1 kHz, and the waypoints were checked
+    dense = v.checks["limits"]["details"]["dense"]
+    assert dense["exact_passes"] == len(r.program.passes) and dense["rate_hz"] >= 1000
     assert v.checks["reach"]["details"]["waypoints"]["checked"]
 
 
@@ -330,3 +332,32 @@ def _segments(program):
     from robotpolish.checks import _dense_segments
 
     return [(t, qd, qdd) for t, _, qd, qdd in _dense_segments(program, 1000.0)]
+
+
+def test_exact_pass_extremes_bound_and_match_the_dense_program(plate):
+    from scipy.interpolate import CubicSpline
+
+    from robotpolish.checks import _cubic_value_range, _dense, _exact_pass_peaks, _program_segments
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.004, 0.012, 300))
+    cs = CubicSpline(t, np.cumsum(rng.normal(size=(300, 2)), axis=0))
+    lo, hi = _cubic_value_range(cs)
+    dense = cs(np.union1d(np.linspace(t[0], t[-1], 2_000_001), t))
+    assert np.all(lo <= dense.min(axis=0)) and np.all(hi >= dense.max(axis=0))
+    np.testing.assert_allclose([lo, hi], [dense.min(axis=0), dense.max(axis=0)], rtol=1e-9, atol=1e-12)
+    r, _ = plate
+    seen = 0
+    for seg, obj in _program_segments(r.program):
+        ex = _exact_pass_peaks(obj) if seg.kind == "pass" else None
+        if ex is None:
+            continue
+        seen += 1
+        _, q, qd, qdd = _dense(seg, obj, 20_000.0)
+        assert np.all(ex[0] <= q.min(axis=0) + 1e-12) and np.all(ex[1] >= q.max(axis=0) - 1e-12)
+        for exact, sampled in ((ex[0], q.min(axis=0)), (ex[1], q.max(axis=0)), (ex[2], np.abs(qd).max(axis=0)),
+                               (ex[3], np.abs(qdd).max(axis=0))):
+            if exact is ex[2] or exact is ex[3]:
+                assert np.all(exact >= sampled - 1e-12)
+            np.testing.assert_allclose(exact, sampled, rtol=2e-4, atol=2e-3 * np.abs(exact).max())
+    assert seen == len(r.program.passes)
