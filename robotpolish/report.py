@@ -34,6 +34,9 @@ FIGURE_DPI = 100
 #: points per plotted series at most: longer series are drawn as their min/max envelope (2 points
 #: per bucket, in time order), which keeps every peak; a figure is ~1100 px wide
 MAX_PLOT_POINTS = 4000
+#: buckets of the upper envelopes in the "% of the limit" plots: ~2 px each, so a joint's line
+#: follows its peaks, not each oscillation of the pattern
+ENVELOPE_BUCKETS = 400
 #: Pillow PNG options: fast zlib level (the figures are flat colours; files ~1.3x larger, encoded ~3x faster)
 PNG_OPTIONS = {"compress_level": 1}
 LINK_SHADE = "#d9d9d9"
@@ -220,7 +223,7 @@ def ratio_figure(path: Path, trajectory, values: np.ndarray, limit: np.ndarray, 
     ratio = 100.0 * np.abs(np.asarray(values, float)) / np.asarray(limit, float)
     colours = ["#1f5fa8", "#e07b00", "#2e8b57", "#b03a2e", "#7d3c98", "#5d6d7e", "#17a589", "#a04000"]
     for j, name in enumerate(trajectory.joint_names):
-        ax.plot(*peak_envelope(t, ratio[:, j]), lw=0.8, color=colours[j % len(colours)],
+        ax.plot(*peak_envelope(t, ratio[:, j], ENVELOPE_BUCKETS), lw=0.8, color=colours[j % len(colours)],
                 label=f"{name} (peak {ratio[:, j].max():.0f} %)")
     ax.axhline(100.0, color="#c0392b", ls="--", lw=1)
     ax.set_ylim(0, max(105.0, 1.05 * float(ratio.max())))
