@@ -65,7 +65,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .model import _GJK_GUESS, _GJK_HINT, reset_gjk_guesses
+from .model import reset_gjk_guesses
 from scipy.interpolate import CubicSpline
 
 log = logging.getLogger(__name__)
@@ -457,12 +457,6 @@ def _dense(s, obj, rate_hz: float):
     tl = np.linspace(0.0, s.t1 - s.t0, n + 1)
     q, qd, qdd = obj.at(tl)[:3]
     return s.t0 + tl, q, qd, qdd
-
-
-def _dense_segments(program, rate_hz: float):
-    """The program re-evaluated at >= ``rate_hz``, segment by segment: yields (t, q, qd, qdd)."""
-    for s, obj in _program_segments(program):
-        yield _dense(s, obj, rate_hz)
 
 
 def _exact_pass_peaks(tp):
@@ -925,17 +919,9 @@ def _advance(cm, Q, M, pairs, spacing: float):
         if k != placed:
             upd(m, d, gm, ddata, Q[k])
             placed = k
-        if p in hull:
-            dist = cm.hull_distance(hull[p], ddata)
-            if dist < _HULL_TRUST_M:
-                r = dreq[p]
-                r.cached_gjk_guess = _GJK_GUESS
-                r.cached_support_func_guess = _GJK_HINT
-                dist = dist_of(gm, ddata, p).min_distance
-        else:
-            r = dreq[p]  # reset_gjk_guesses, inline
-            r.cached_gjk_guess = _GJK_GUESS
-            r.cached_support_func_guess = _GJK_HINT
+        dist = cm.hull_distance(hull[p], ddata) if p in hull else -math.inf
+        if dist < _HULL_TRUST_M:
+            reset_gjk_guesses(dreq, (p,))
             dist = dist_of(gm, ddata, p).min_distance
         n += 1
         ek[p].append(k)

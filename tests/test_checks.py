@@ -329,9 +329,9 @@ def test_dense_program_finds_the_first_violation_and_counts_them(plate):
 
 
 def _segments(program):
-    from robotpolish.checks import _dense_segments
+    from robotpolish.checks import _dense, _program_segments
 
-    return [(t, qd, qdd) for t, _, qd, qdd in _dense_segments(program, 1000.0)]
+    return [(t, qd, qdd) for t, _, qd, qdd in (_dense(s, obj, 1000.0) for s, obj in _program_segments(program))]
 
 
 def test_exact_pass_extremes_bound_and_match_the_dense_program(plate):
