@@ -137,6 +137,13 @@ def step_times(trajectory: Trajectory) -> np.ndarray:
     return dt
 
 
+def piece_names(name: str, n: int) -> list[str]:
+    """Names of the ``n`` pieces of a split program: ``name``, then ``name_2`` ... ``name_<n>``,
+    the numbers zero-padded to one width (so they sort in order)."""
+    width = max(1, int(math.log10(n)) + 1)
+    return [name] + [f"{name}_{k:0{width}d}" for k in range(2, n + 1)]
+
+
 def split_steps(m: int, limit: int, link: np.ndarray | None = None) -> list[tuple[int, int]]:
     """Cut steps ``1 .. m-1`` into pieces of at most ``limit`` steps.
 

@@ -61,7 +61,7 @@ from robotpolish.errors import ExportError
 from robotpolish.robots import RobotDefinition
 from robotpolish.trajectory import Trajectory
 
-from ._common import (ProgramInfo, check_name, controller_joints, format_rows,
+from ._common import (ProgramInfo, check_name, controller_joints, format_rows, piece_names,
                       split_steps, step_times, write_all)
 
 LANGUAGE = "fanuc"
@@ -151,8 +151,7 @@ def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramI
     if max_lines - overhead < 1:
         raise ExportError(f"fanuc: max_lines {max_lines} leaves no room for motion lines")
     pieces = split_steps(len(deg), max_lines - overhead, ~np.asarray(trajectory.polishing))
-    width = max(1, int(math.log10(len(pieces))) + 1)
-    progs = [name.upper()] + [f"{name.upper()}_{k:0{width}d}" for k in range(2, len(pieces) + 1)]
+    progs = piece_names(name.upper(), len(pieces))
     texts = {}
     for k, ((s, e), prog) in enumerate(zip(pieces, progs)):
         call = progs[k + 1] if k + 1 < len(progs) else None

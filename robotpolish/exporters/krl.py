@@ -47,7 +47,6 @@ plans the next one at its start, so cuts are moved into link moves where there i
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +54,7 @@ import numpy as np
 from robotpolish.robots import RobotDefinition
 from robotpolish.trajectory import Trajectory
 
-from ._common import (ProgramInfo, check_name, controller_joints, format_rows,
+from ._common import (ProgramInfo, check_name, controller_joints, format_rows, piece_names,
                       split_steps, step_times, write_all)
 
 LANGUAGE = "krl"
@@ -88,8 +87,7 @@ def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramI
     deg = np.degrees(controller_joints(trajectory, robot))
     dt = step_times(trajectory)
     pieces = split_steps(len(deg), max_segments, ~np.asarray(trajectory.polishing))
-    width = max(1, int(math.log10(len(pieces))) + 1)
-    mods = [name] + [f"{name}_{k:0{width}d}" for k in range(2, len(pieces) + 1)]
+    mods = piece_names(name, len(pieces))
     header = "".join(f"; {line}\n" for line in info.header_lines())
     header += "; axes [deg], controller convention A1..A6; timed by TIME_BLOCK (see below)\n"
     texts = {}

@@ -38,7 +38,6 @@ default ``indentation_size``, so no ``rapidchecker.toml`` is needed.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +45,7 @@ import numpy as np
 from robotpolish.robots import RobotDefinition
 from robotpolish.trajectory import Trajectory
 
-from ._common import (ProgramInfo, check_name, controller_joints, format_rows,
+from ._common import (ProgramInfo, check_name, controller_joints, format_rows, piece_names,
                       split_steps, step_times, write_all)
 
 LANGUAGE = "rapid"
@@ -95,10 +94,8 @@ def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramI
     texts = {}
     d1, p1 = _piece_text(1, deg[slice(*pieces[0])], dt[slice(*pieces[0])], info.tool)
     texts[f"{name}.mod"] = (f"MODULE {name}\n{header}{start}{d1}{main}{p1}ENDMODULE\n")
-    width = max(1, int(math.log10(len(pieces))) + 1)
-    for k, (s, e) in enumerate(pieces[1:], start=2):
+    for k, ((s, e), mod) in enumerate(zip(pieces[1:], piece_names(name, len(pieces))[1:]), start=2):
         d, p = _piece_text(k, deg[s:e], dt[s:e], info.tool)
-        mod = f"{name}_{k:0{width}d}"
         texts[f"{mod}.mod"] = (
             f"MODULE {mod}\n  ! robotpolish program {name}: piece {k} of {len(pieces)}, "
             f"steps {s}..{e - 1}\n{d}{p}ENDMODULE\n")
