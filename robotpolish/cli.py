@@ -275,7 +275,7 @@ def cmd_plan(args, command: str) -> int:
     import json
 
     from .outputs import output_dir
-    from .plan import build_report, markers
+    from .plan import build_report, markers, plan_ok
     from .report import write_report
 
     cell, result, t0, bar = _plan_stages(args)
@@ -290,7 +290,7 @@ def cmd_plan(args, command: str) -> int:
             verification = _verify(result)
             views.send(markers(result, verification))
             _step(bar, stage, 1, 3)
-            ok = build_report(result, verification)["ok"]
+            ok = plan_ok(result, verification)
             export = ok or args.force
             written = _write_programs(tmp, cell, result, ok, command) if export else []
             secs.setdefault("exports", 0.0)

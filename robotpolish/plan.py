@@ -183,6 +183,13 @@ def _jsonable(x):
     return x
 
 
+def plan_ok(result: PlanResult, verification=None) -> bool:
+    """Whether the plan may be exported: the IK reached every pose and approach, and every check
+    of ``verification`` passed, the rate included (a loop time the robot cannot hold fails it).
+    False when nothing was verified."""
+    return verification is not None and bool(verification.ok) and bool(result.reach["ok"])
+
+
 def build_report(result: PlanResult, verification=None, analysis=None) -> dict:
     """``report.json`` content: ``ok``, ``checks`` (reach, limits, collision), ``metrics`` and
     the figures behind them (IK, timing, corner rounding, stage times)."""
@@ -215,11 +222,8 @@ def build_report(result: PlanResult, verification=None, analysis=None) -> dict:
                     "slowed": [s.__dict__ for s in tp.slowed]} for tp in prog.passes],
         "warnings": [w.message for w in prog.warnings],
     }
-    ok = all(c["ok"] for c in checks.values())
-    if verification is not None:
-        ok = ok and bool(verification.ok)  # includes limits.rate: a loop time the robot cannot hold
     report = {
-        "ok": ok,
+        "ok": plan_ok(result, verification),
         "cell": {"name": cell.name, "file": str(cell.path) if cell.path else None, "robot": result.cell_model.robot.name,
                  "pattern": cell.pattern.type, "loop_time_s": cell.process.loop_time,
                  "passes": len(result.toolpath.passes), "poses": result.toolpath.n_poses,
