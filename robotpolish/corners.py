@@ -1,13 +1,20 @@
 """The corner rounding of the Spade and Triangular reversals: chosen, not picked from a list.
 
 Their reversals need unbounded acceleration at constant ``du/dt``. With ``pattern.corner_radius``
-unset, :func:`choose_corners` finds the smallest blend half-width ``δ`` [loops] at which every pass
-holds the rate, continuously: the acceleration of a parabolic blend scales as ``1/(δ T²)``, so the
-shortest loop time a rounding allows scales as ``1/sqrt(δ)``; from the rate with sharp corners, each
-step solves the IK at the ``δ`` that scaling predicts and corrects it from the exact largest uniform
-rate of the joint path (:func:`rate_summary`), until the rounding holds with at most 1 % to spare.
-``pattern.corner_radius: sharp`` (0) forces sharp corners: the timing then slows at the reversals
-where the robot cannot follow, and the mode says so.
+unset, :func:`choose_corners` gives every corner of every pass its own blend half-width ``δ``
+[loops], the smallest at which that corner holds the rate (the robot's acceleration capability
+varies along a pass): from a solve with sharp corners, the shortest loop time each corner allows
+is read from the exact per-interval rate of the joint spline (:func:`corner_loop_times`); the
+acceleration of a parabolic blend scales as ``1/(δ T²)``, so that loop time scales as
+``1/sqrt(δ)``, which gives each corner's ``δ``; the passes whose corners changed are solved again
+and corrected the same way (the first correction also sharpens corners with room to spare) until
+every corner holds. Corners that hold sharp stay sharp.
+
+The blend is parabolic: constant acceleration along the tool axis, the shortest reversal (the
+least dwell at the stroke end) that a given peak acceleration allows; sized per corner to what
+the joints allow there. ``pattern.corner_radius: sharp`` (0) forces sharp corners: the timing
+then slows at the reversals where the robot cannot follow, and the mode says so; a radius in
+the cell applies to every corner.
 
 The rounding radius reported is the real ``v²/A = 4Rδ/(1 - 2δ)`` (:func:`~robotpolish.patterns.corner_radius`).
 """
@@ -17,17 +24,31 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from .patterns import corner_halfwidth, corner_radius
+import numpy as np
+
+from .patterns import corner_halfwidth, corner_quarters, corner_radius
 from .timing import max_uniform_rate, pass_spline
 
 log = logging.getLogger(__name__)
 
-#: the blend half-widths the automatic rounding used to try [loops] (kept for reference and as bounds)
-AUTO_CORNERS = (0.0, 0.01, 0.02, 0.04, 0.07, 0.1, 0.12)
 #: the largest blend half-width [loops] (blends must not overlap)
 MAX_CORNER = 0.12
-#: the automatic rounding stops when the rate holds with at most this much to spare
+#: each corner's blend aims at a loop time this share below the cell's (the rate holds with about
+#: this much to spare)
 CORNER_SLACK = 0.01
+#: the blend half-widths [loops] at which a few loops around the worst corner are solved to measure
+#: how a corner's loop time falls with its blend
+PROBE_WIDTHS = (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.09, 0.12)
+#: loops of the worst pass solved per probe [loops]
+PROBE_LOOPS = 6.0
+#: the quantile of the probed corners' ratios the curve follows
+PROBE_QUANTILE = 0.5
+
+
+@dataclass(frozen=True)
+class _Joints:  # the (u, q) of a probed stretch, for corner_loop_times
+    u: np.ndarray
+    q: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -60,11 +81,16 @@ class CornerRounding:
     Attributes:
         mode: how it was chosen (``automatic``, ``from the cell``, ``sharp (from the cell)...``,
             ``none (...)``).
-        radius_m: the rounding radius ``v²/A = 4 R δ / (1 - 2δ)`` [m].
-        halfwidth_loops: the blend half-width ``δ`` [loops].
+        radius_m: the rounding radius ``v²/A = 4 R δ / (1 - 2δ)`` [m] (automatic: the largest
+            of the corners').
+        halfwidth_loops: the blend half-width ``δ`` [loops] (automatic: the largest).
         rate: the uniform rate at this rounding (None for the trochoid).
         sharp: the uniform rate with sharp corners (automatic mode only).
-        probes: the half-widths tried by the automatic search [loops].
+        rounds: automatic mode: the passes solved in each round after the sharp solve and the
+            probes (the first guess, the corrections).
+        halfwidth_min_loops, radius_min_m: the smallest corner's blend half-width [loops] and
+            rounding radius [m] (automatic mode).
+        sharp_share: the share of corners left sharp (automatic mode).
     """
 
     mode: str
@@ -72,7 +98,10 @@ class CornerRounding:
     halfwidth_loops: float
     rate: RateSummary | None = None
     sharp: RateSummary | None = None
-    probes: tuple = ()
+    rounds: tuple = ()
+    halfwidth_min_loops: float | None = None
+    radius_min_m: float | None = None
+    sharp_share: float | None = None
 
     @property
     def sharp_loop_time_s(self) -> float | None:
@@ -86,6 +115,9 @@ class CornerRounding:
     def metrics(self) -> dict:
         """``corner_radius_mm``, ``corner_halfwidth_loops`` and, when measured, ``sharp_loop_time_s``."""
         out = {"corner_radius_mm": self.radius_m * 1e3, "corner_halfwidth_loops": self.halfwidth_loops}
+        if self.halfwidth_min_loops is not None:
+            out["corner_radius_min_mm"] = self.radius_min_m * 1e3
+            out["corners_sharp_share"] = self.sharp_share
         if self.sharp_loop_time_s is not None:
             out["sharp_loop_time_s"] = self.sharp_loop_time_s
         return out
@@ -97,8 +129,9 @@ class CornerRounding:
                 out[k] = getattr(self, k).to_json()
         if self.sharp_loop_time_s is not None:
             out["sharp_loop_time_s"] = self.sharp_loop_time_s
-        if self.probes:
-            out["probes_loops"] = list(self.probes)
+        if self.halfwidth_min_loops is not None:
+            out.update(radius_min_m=self.radius_min_m, halfwidth_min_loops=self.halfwidth_min_loops,
+                       sharp_share=self.sharp_share, passes_solved_per_round=list(self.rounds))
         return out
 
 
@@ -114,17 +147,51 @@ def rate_summary(joint_path, limits, loop_time: float) -> RateSummary:
                        joint_path.joint_names[r.joint], float(r.u), r.kind)
 
 
-def choose_corners(cell, solve, rate_of, max_probes: int = 7):
+def corner_loop_times(pj, rate, kind: str, loops: int, reach: float):
+    """Per corner of one pass: the shortest loop time its acceleration allows [s].
+
+    Args:
+        pj: the pass's joints (``u`` [loops], ``q`` [rad]).
+        rate: :func:`~robotpolish.timing.max_uniform_rate` of its spline.
+        reach: waypoint intervals farther than this from every corner [loops] belong to no corner.
+
+    Returns:
+        quarters (m,) (the corner at ``u = q/4``), t_corner (m,) [s] (0 where nothing binds by
+        acceleration near it), t_stroke [s]: the longest loop time the intervals away from the
+        corners, or bound by velocity, need (no rounding shortens it).
+    """
+    quarters = corner_quarters(kind, loops)
+    uc = 0.5 * (pj.u[1:] + pj.u[:-1])
+    t = 1.0 / np.maximum(rate.interval_rate, 1e-300)
+    j = np.clip(np.rint(np.interp(uc, quarters / 4.0, np.arange(len(quarters)))), 0, len(quarters) - 1).astype(int)
+    near = np.abs(uc - quarters[j] / 4.0) <= reach
+    acc = rate.interval_acceleration & near
+    t_corner = np.zeros(len(quarters))
+    np.maximum.at(t_corner, j[acc], t[acc])
+    t_stroke = float(t[~acc].max()) if np.any(~acc) else 0.0
+    return quarters, t_corner, t_stroke
+
+
+def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
     """The corner rounding of ``cell`` and the toolpath and joint path built with it.
 
     Args:
-        solve: ``solve(δ) -> (toolpath, joint_path)`` [loops].
-        rate_of: ``rate_of(joint_path) -> RateSummary`` at the cell's loop time.
-        max_probes: IK solves the automatic search may spend after the sharp one.
+        solve: ``solve(corner, only=None, previous=None) -> (toolpath, joint_path)``: ``corner``
+            a half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.patterns.tri`);
+            ``only``: the pass indices to solve again, the others taken from ``previous``.
+        limits: the :class:`~robotpolish.timing.JointLimits` the rate must hold.
+        probe: ``probe(corner, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
+            ``u0..u1`` [loops] of that pass built with the blend half-width ``corner`` [loops] on
+            every corner, followed from the configuration of ``pass_joints`` (the sharp solve's) at ``u0``.
+        max_rounds: correction rounds of the per-corner search after the sharp solve.
 
     Returns ``(toolpath, joint_path, CornerRounding)``.
     """
     R, T = cell.pattern.R, cell.process.loop_time
+
+    def rate_of(jp):
+        return rate_summary(jp, limits, T)
+
     if cell.pattern.type == "trochoid":
         tp, jp = solve(0.0)
         return tp, jp, CornerRounding("none (the trochoid has no corners)", 0.0, 0.0)
@@ -141,44 +208,98 @@ def choose_corners(cell, solve, rate_of, max_probes: int = 7):
 
     tp, jp = solve(0.0)
     rate = sharp = rate_of(jp)
-    d, probes = 0.0, [0.0]
-    if not sharp.holds:
-        # a sharp corner sampled at n samples per loop behaves like δ ≈ 1/(2n); T_min ∝ 1/sqrt(δ)
-        d_ref, t_ref = 1.0 / (2 * cell.pattern.samples_per_loop), sharp.min_feasible_loop_time_s
-        best = None  # (δ, tp, jp, rate) the smallest holding rounding found
-        lo = 0.0  # largest δ known not to hold
-        down, last = False, None
-        for _ in range(max_probes):
-            guess = min(MAX_CORNER, d_ref * (t_ref / T) ** 2 * 1.01)
-            if best is not None:
-                guess = min(guess, best[0])
-            guess = max(guess, lo * 1.02, 1e-4)
-            if best is not None and guess >= best[0] * 0.995:
-                break
-            tp_, jp_ = solve(guess)
-            r = rate_of(jp_)
-            probes.append(guess)
-            if r.holds:
-                best = (guess, tp_, jp_, r)
-                if r.min_feasible_loop_time_s >= T * (1 - CORNER_SLACK) or r.kind != "acceleration":
-                    break
-            else:  # keep the failing probe closest to holding, for when none holds
-                if last is None or r.min_feasible_loop_time_s < last[3].min_feasible_loop_time_s:
-                    last = (guess, tp_, jp_, r)
-                if best is None and guess >= MAX_CORNER * 0.999 or down:
-                    # the rate is not monotonic in δ near the cap (a wide blend reshapes the whole
-                    # stroke): step down from the cap until a rounding holds
-                    down = True
-                    d_ref, t_ref = guess * 0.8 / 1.01, T
-                    if best is not None:
-                        break
-                    continue
-                lo = max(lo, guess)
-            d_ref, t_ref = guess, r.min_feasible_loop_time_s
-        if best is not None:
-            d, tp, jp, rate = best
-        elif last is not None:
-            d, tp, jp, rate = last
+    if sharp.holds:
+        return tp, jp, CornerRounding("automatic", 0.0, 0.0, rate, sharp, (), 0.0, 0.0, 1.0)
+    kind, spl = cell.pattern.type, cell.pattern.samples_per_loop
+    reach = MAX_CORNER + 2.0 / spl
+    t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
+    geoms = {g.index: g for g in tp.geometries}
+    quarters = {i: corner_quarters(kind, g.loops) for i, g in geoms.items()}
+
+    def corner_times(jp_):
+        out = {}
+        for pj in jp_.passes:
+            r = max_uniform_rate(pass_spline(pj.u, pj.q), limits)
+            out[pj.index] = corner_loop_times(pj, r, kind, geoms[pj.index].loops, reach)[1]
+        return out
+
+    def widths_of(d):  # per pass, per quarter loop, from the corners' half-widths
+        out = []
+        for i in sorted(geoms):
+            w = np.zeros(4 * geoms[i].loops + 1)
+            w[quarters[i]] = d[i] if i in d else 0.0
+            out.append(w)
+        return out
+
+    t_sharp = corner_times(jp)
+    # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
+    # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
+    # of PROBE_WIDTHS; the median of its corners' ratios)
+    worst = sharp.pass_index
+    pj_w = next(p for p in jp.passes if p.index == worst)
+    g_w = geoms[worst]
+    u0 = float(np.clip(sharp.u - PROBE_LOOPS / 2, 0.0, max(0.0, g_w.loops - PROBE_LOOPS)))
+    u1 = min(float(g_w.loops), u0 + PROBE_LOOPS)
+    q_w = quarters[worst]
+    inside = (q_w / 4.0 > u0 + 0.5) & (q_w / 4.0 < u1 - 0.5)
+    t0 = t_sharp[worst][inside]
+    over = t0 > T
+    grid, ratio = [0.0], [1.0]
+    for w in PROBE_WIDTHS:
+        u, q = probe(w, pj_w, u0, u1)
+        r = max_uniform_rate(pass_spline(u, q), limits)
+        t_w = corner_loop_times(_Joints(u, q), r, kind, g_w.loops, reach)[1][inside]
+        grid.append(w)
+        ratio.append(float(np.quantile(t_w[over] / t0[over], PROBE_QUANTILE)) if np.any(over) else 1.0)
+    grid, ratio = np.array(grid), np.minimum.accumulate(np.array(ratio))
+    lg, lr = np.log(np.maximum(grid, 1e-12)), np.log(ratio)
+
+    def width_for(r):
+        """The smallest half-width [loops] whose ratio on the curve is at most ``r`` (the cap if none);
+        log-log between the probes, linear from sharp to the first."""
+        r = np.asarray(r, dtype=float)
+        k = np.clip(np.searchsorted(-ratio, -r, side="left"), 1, len(grid) - 1)  # first grid ratio <= r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(ratio[k] < ratio[k - 1], (lr[k - 1] - np.log(r)) / (lr[k - 1] - lr[k]), 1.0)
+            lin = np.where(ratio[k] < ratio[k - 1], (ratio[k - 1] - r) / (ratio[k - 1] - ratio[k]), 1.0)
+        f = np.clip(f, 0.0, 1.0)
+        out = np.where(k == 1, grid[1] * np.clip(lin, 0.0, 1.0), np.exp(lg[k - 1] + f * (lg[k] - lg[k - 1])))
+        return np.where(r <= ratio[-1], MAX_CORNER, np.where(r >= 1.0, 0.0, out))
+
+    def ratio_at(w):
+        w = np.asarray(w, dtype=float)
+        k = np.clip(np.searchsorted(grid, w, side="right"), 1, len(grid) - 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.clip((np.log(np.maximum(w, 1e-12)) - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)
+        loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
+        return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
+
+    with np.errstate(divide="ignore"):
+        d = {i: np.where(t > T, width_for(t_aim / t), 0.0) for i, t in t_sharp.items()}
+    tp, jp = solve(widths_of(d))
+    rate = rate_of(jp)
+    rounds = [len(geoms)]
+    for _ in range(max_rounds):
+        t_now = corner_times(jp)
+        changed = set()
+        for i, t in t_now.items():
+            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER)
+            if np.any(fail):
+                # (a corrected corner aims lower still: one more solve should do)
+                want = width_for(ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
+                d[i] = np.where(fail, np.minimum(np.maximum(want, d[i] * 1.1), MAX_CORNER), d[i])
+                changed.add(i)
+        log.debug("corner rounding: %d corners over the loop time (worst %.4f s)",
+                 sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
+        if not changed:
+            break
+        tp, jp = solve(widths_of(d), only=changed, previous=(tp, jp))
+        rate = rate_of(jp)
+        rounds.append(len(changed))
+    at = np.concatenate([d[i] for i in sorted(d)])
+    d_max, d_min = float(at.max()), float(at.min())
     mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
-    log.info("corner rounding %.2f mm (blend %.4f loop, %d probes)", corner_radius(R, d) * 1e3, d, len(probes))
-    return tp, jp, CornerRounding(mode, corner_radius(R, d), d, rate, sharp, tuple(probes))
+    log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp one",
+             corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
+    return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
+                                  corner_radius(R, d_min), float(np.mean(at == 0)))

@@ -19,7 +19,8 @@ is the paper's eq. 15 (``4R f + a u`` for ``f < 1/2``, ``4R (1 - f) + a u`` othe
 
 Corner rounding: the sharp reversals of ``tri`` need unbounded acceleration at constant ``du/dt``.
 ``corner`` is the half-width ``δ`` [loops] of a parabolic (constant-acceleration) blend at each
-corner of ``tri``; the wave is rescaled so that its amplitude stays 1. A blend of half-width ``δ``
+corner of ``tri`` (one for all, or one per corner: :func:`tri`); the wave is rescaled so that its amplitude
+stays 1. A blend of half-width ``δ``
 on a stroke of half amplitude ``R`` has the rounding radius ``ρ = 4 R δ / (1 - 2δ)`` (independent
 of the loop time), see :func:`corner_radius` and :func:`corner_halfwidth`.
 """
@@ -31,24 +32,53 @@ import numpy as np
 PATTERNS = ("trochoid", "spade", "triangular")
 
 
-def tri(u, corner: float = 0.0) -> np.ndarray:
-    """Unit triangle wave: ``tri(0) = 0``, ``tri(0.25) = 1``, ``tri(0.75) = -1``, period 1.
+def tri(u, corner=0.0, shift: float = 0.0) -> np.ndarray:
+    """Unit triangle wave at ``x = u - shift``: ``tri(0) = 0``, ``tri(0.25) = 1``, ``tri(0.75) = -1``, period 1.
 
     Args:
         u: pattern parameter [loops], any shape.
-        corner: half-width of the parabolic corner blend [loops], ``0 <= corner < 0.125``.
+        corner: half-width of the parabolic corner blend [loops], ``0 <= corner < 0.125``: one
+            number for every corner, or an array of half-widths per quarter loop of ``u``
+            (:func:`corner_quarters`): the corner at ``u = q/4`` is blended over ``corner[q]``
+            (indices beyond the array take its end values). Each stroke between two corners is
+            rescaled so that both reach their apex (``±1``) whatever their blends.
+        shift: [loops], the wave's offset in ``u`` (the Triangular ``U1`` is ``tri(u - 1/4)``).
     """
-    u = np.asarray(u, dtype=float)
-    d = np.abs(np.mod(u + 0.25, 1.0) - 0.5)  # 0 at the peaks (tri = 1), 0.5 at the troughs
-    if corner <= 0.0:
-        return 1.0 - 4.0 * d
-    if corner >= 0.125:
-        raise ValueError("corner half-width must be < 0.125 loop")
-    near_peak = d < 0.25
-    e = np.where(near_peak, d, 0.5 - d)  # distance to the nearest corner [loops]
-    e = np.where(e < corner, (e * e + corner * corner) / (2.0 * corner), e)
-    h = np.where(near_peak, e, 0.5 - e)
-    return (1.0 - 4.0 * h) / (1.0 - 2.0 * corner)
+    x = np.asarray(u, dtype=float) - shift
+    if np.ndim(corner) == 0:
+        corner = float(corner)
+        d = np.abs(np.mod(x + 0.25, 1.0) - 0.5)  # 0 at the peaks (tri = 1), 0.5 at the troughs
+        if corner <= 0.0:
+            return 1.0 - 4.0 * d
+        if corner >= 0.125:
+            raise ValueError("corner half-width must be < 0.125 loop")
+        near_peak = d < 0.25
+        e = np.where(near_peak, d, 0.5 - d)  # distance to the nearest corner [loops]
+        e = np.where(e < corner, (e * e + corner * corner) / (2.0 * corner), e)
+        h = np.where(near_peak, e, 0.5 - e)
+        return (1.0 - 4.0 * h) / (1.0 - 2.0 * corner)
+    c = np.asarray(corner, dtype=float)
+    if c.ndim != 1 or not len(c) or np.any(c < 0) or np.any(c >= 0.125):
+        raise ValueError("corner half-widths must be a 1-D array in [0, 0.125) loop")
+    k = np.floor((x - 0.25) / 0.5)  # the corner before x: corner k at x = 0.25 + k/2 (even: a peak)
+    xa = 0.25 + 0.5 * k
+    qa = np.rint(4.0 * (xa + shift)).astype(np.int64)
+    da = c[np.clip(qa, 0, len(c) - 1)]
+    db = c[np.clip(qa + 2, 0, len(c) - 1)]
+    sa = 1.0 - 2.0 * np.mod(k, 2.0)  # +1 leaving a peak, -1 leaving a trough
+    ea = x - xa  # distance from the corner before [loops], 0 <= ea < 0.5
+    eb = 0.5 - ea  # to the corner after
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ea_b = np.where(ea < da, (ea * ea + da * da) / (2.0 * np.where(da > 0, da, 1.0)), ea)
+        eb_b = np.where(eb < db, (eb * eb + db * db) / (2.0 * np.where(db > 0, db, 1.0)), eb)
+    raw = np.where(ea < da, sa * (1.0 - 4.0 * ea_b), np.where(eb < db, -sa * (1.0 - 4.0 * eb_b), sa * (1.0 - 4.0 * ea)))
+    alpha = 1.0 / (1.0 - da - db)  # maps the stroke's raw apexes sa(1 - 2da), -sa(1 - 2db) to +-1
+    return alpha * raw + sa * alpha * (da - db)
+
+
+def corner_quarters(kind: str, loops: int) -> np.ndarray:
+    """Quarter-loop indices ``q`` (corner at ``u = q/4``) of a pass's corners, ``0 <= u <= loops``."""
+    return np.array([q for q in range(4 * loops + 1) if (q / 4) % 1.0 in corner_parameters(kind)], dtype=np.int64)
 
 
 def corner_radius(R: float, halfwidth: float) -> float:
@@ -68,14 +98,15 @@ def corner_halfwidth(radius: float, R: float) -> float:
     return float(min(radius / (4.0 * R + 2.0 * radius), 0.12)) if radius > 0 else 0.0
 
 
-def pattern_uv(kind: str, u, R: float, a: float, corner: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def pattern_uv(kind: str, u, R: float, a: float, corner=0.0) -> tuple[np.ndarray, np.ndarray]:
     """Pattern coordinates ``(U1, U2)`` [m] at ``u`` [loops] (vectorised).
 
     Args:
         kind: ``trochoid``, ``spade`` or ``triangular``.
         R: half amplitude along the tool axis [m].
         a: feed per loop in the pattern plane [m].
-        corner: corner blend half-width [loops] for the triangle waves (ignored by the trochoid).
+        corner: corner blend half-width [loops] for the triangle waves (ignored by the trochoid):
+            one number, or per quarter loop (see :func:`tri`).
     """
     u = np.asarray(u, dtype=float)
     if kind == "trochoid":
@@ -83,7 +114,7 @@ def pattern_uv(kind: str, u, R: float, a: float, corner: float = 0.0) -> tuple[n
     if kind == "spade":
         return R * (1.0 - np.cos(2 * np.pi * u)) + a * u, -R * tri(u, corner)
     if kind == "triangular":
-        return R * (1.0 + tri(u - 0.25, corner)) + a * u, -R * tri(u, corner)
+        return R * (1.0 + tri(u, corner, shift=0.25)) + a * u, -R * tri(u, corner)
     raise ValueError(f"unknown pattern {kind!r}; expected one of {', '.join(PATTERNS)}")
 
 

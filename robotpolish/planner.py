@@ -5,7 +5,7 @@ Whether the motion may be exported is for the checks to say (:mod:`robotpolish.p
 
 Corner rounding (Spade and Triangular): chosen by :func:`robotpolish.corners.choose_corners` (the
 smallest rounding that holds the rate, found continuously; ``CornerRounding``, ``RateSummary``,
-``rate_summary`` and ``AUTO_CORNERS`` are re-exported here).
+``rate_summary`` is re-exported here).
 
 Search before failing (:func:`screen_motion`, :func:`alternatives`): a motion is screened cheaply
 (coal clearance of every environment and self pair along each pass and each link move, and the
@@ -25,11 +25,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .cell import Cell
-from .corners import AUTO_CORNERS, CornerRounding, RateSummary, choose_corners, rate_summary  # noqa: F401
-from .ik import CellIK, IKOptions, JointPath, PassEnds, approach_configurations, reach_report, solve_toolpath
+from .corners import CornerRounding, RateSummary, choose_corners, rate_summary  # noqa: F401
+from .ik import (
+    CellIK,
+    IKOptions,
+    JointPath,
+    PassEnds,
+    approach_configurations,
+    reach_report,
+    solve_pass,
+    solve_toolpath,
+)
 from .model import CellModel, build_cell_model
 from .timing import JointLimits, TimedProgram, time_program
-from .toolpath import Toolpath, build_toolpath
+from .toolpath import Toolpath, build_toolpath, pass_geometries
 from .trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -96,16 +105,39 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
     loop_time = cell.process.loop_time
     cb = (lambda d, n: progress("IK", d, n)) if progress else None
 
-    def solve(corner):
+    def solve(corner, only=None, previous=None):
         t = time.perf_counter()
         tp = build_toolpath(cell, corner=corner)
         secs["toolpath"] = secs.get("toolpath", 0.0) + time.perf_counter() - t
         t = time.perf_counter()
-        jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
+        if only is None or len(only) == len(tp.passes):
+            jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
+        else:  # these passes again, each from the end of the one before it; the others as they were
+            passes = list(previous[1].passes)
+            dt = loop_time / tp.samples_per_loop
+            for k, p in enumerate(tp.passes):
+                if p.index in only:
+                    q_prev = passes[k - 1].q[-1] if k else ik.home
+                    passes[k] = solve_pass(ik, p, dt=dt, samples_per_loop=tp.samples_per_loop, q_previous=q_prev)
+            jp = replace(previous[1], passes=tuple(passes))
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return tp, jp
 
-    tp, jp, corner = choose_corners(cell, solve, lambda jp: rate_summary(jp, limits, loop_time))
+    sharp = {}  # the sharp pass geometries the probes reshape
+
+    def probe(width, pj, u0, u1):
+        t = time.perf_counter()
+        if not sharp:
+            sharp.update((g.index, g) for g in pass_geometries(cell, corner=0.0))
+        spl = cell.pattern.samples_per_loop
+        i0, i1 = int(round(u0 * spl)), int(round(u1 * spl))
+        e = replace(sharp[pj.index], corner=width).evaluate(np.arange(i0, i1 + 1) / spl)
+        x_ref = ik.tcp_poses(pj.q[i0][None])[1][0, :, 0]  # keep the spindle roll of pj
+        Q, _ = ik.follow(e["positions"], e["axes"], x_ref, pj.q[i0], loop_time / spl)
+        secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
+        return e["u"], Q
+
+    tp, jp, corner = choose_corners(cell, solve, limits, probe=probe)
 
     t = time.perf_counter()
     ends = approach_configurations(cm, tp, jp, cell.process.approach, ik=ik)

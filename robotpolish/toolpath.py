@@ -60,7 +60,8 @@ class Toolpath:
         samples_per_loop: samples per loop of ``u``.
         geometries: the continuous toolpath of each pass (:class:`PassGeometry`), from which the
             samples were taken; empty for a toolpath given only as samples.
-        corner: the corner blend half-width the passes were built with [loops].
+        corner: the corner blend half-width the passes were built with [loops] (per-corner
+            rounding: the widest; each geometry has its own).
     """
 
     passes: tuple[Pass, ...]
@@ -80,7 +81,7 @@ class Toolpath:
 from .carrier import Carrier, read_cldata, read_points_csv, smooth  # noqa: E402
 from .cell import Cell  # noqa: E402
 from .errors import CellError  # noqa: E402
-from .patterns import corner_halfwidth, pattern_uv  # noqa: E402
+from .patterns import corner_halfwidth, corner_quarters, pattern_uv  # noqa: E402
 from .surfaces import Mesh, Surface, make_surface  # noqa: E402
 
 #: imported carrier points farther than this from the workpiece surface are an input error [m]
@@ -104,15 +105,29 @@ class PassGeometry:
     R: float
     a: float
     pitch: float
-    corner: float  # corner blend half-width [loops]
+    corner: float  # corner blend half-width [loops]; with ``corners``, their mean over the pass's corners
     offset: float  # r - d0 [m]
     s0: float  # [m]
     loops: int
+    corners: np.ndarray | None = None  # per-corner half-widths, one per quarter loop (patterns.tri) [loops]
+
+    @property
+    def largest_corner(self) -> float:
+        """The widest blend half-width of the pass's corners [loops]."""
+        if self.corners is None:
+            return self.corner
+        at = self.corners[np.clip(corner_quarters(self.kind, self.loops), 0, len(self.corners) - 1)]
+        return float(at.max()) if at.size else 0.0
+
+    @property
+    def corner_widths(self):
+        """What the pattern is evaluated with: ``corners`` if set, else ``corner`` [loops]."""
+        return self.corner if self.corners is None else self.corners
 
     def evaluate(self, u) -> dict:
         """All toolpath quantities at ``u`` [loops] (vectorised), world frame."""
         u = np.asarray(u, dtype=float)
-        U1, U2 = pattern_uv(self.kind, u, self.R, self.a, self.corner)
+        U1, U2 = pattern_uv(self.kind, u, self.R, self.a, self.corner_widths)
         s = self.s0 + U1 * (self.pitch / self.a)
         p, _, v, n = self.carrier.evaluate(s)
         if not isinstance(self.surface, Mesh):
@@ -153,21 +168,24 @@ def raw_carriers(cell: Cell, surface: Surface):
     return out
 
 
-def pass_geometries(cell: Cell, corner: float | None = None) -> list[PassGeometry]:
+def pass_geometries(cell: Cell, corner=None) -> list[PassGeometry]:
     """One :class:`PassGeometry` per carrier pass of the cell.
 
     Args:
-        corner: corner blend half-width [loops]; default from ``pattern.corner_radius`` (0 if unset).
+        corner: corner blend half-width [loops]; default from ``pattern.corner_radius`` (0 if unset);
+            or per pass (a sequence, one per pass, of per-quarter-loop arrays: :func:`~robotpolish.patterns.tri`).
     """
     pat, tool = cell.pattern, cell.tool
     if corner is None:
         corner = corner_halfwidth(pat.corner_radius or 0.0, pat.R)
+    per_pass = np.ndim(corner) > 0 or isinstance(corner, (list, tuple))
     surface = make_surface(cell.workpiece.surface, cell.length_scale)
     k = pat.pitch / pat.a  # carrier length per unit of U1
     margin_along = 0.0 if cell.carrier.type == "raster" else cell.carrier.margin
     # the largest U1 excursion beyond a*u over a loop (2R for all three patterns, less with rounding)
+    # (the rounding keeps every apex: the excess does not depend on it)
     uu = np.linspace(0, 1, 4097)
-    excess = float(np.max(pattern_uv(pat.type, uu, pat.R, pat.a, corner)[0] - pat.a * uu))
+    excess = float(np.max(pattern_uv(pat.type, uu, pat.R, pat.a, 0.0 if per_pass else corner)[0] - pat.a * uu))
     out = []
     for i, (raw, normals) in enumerate(raw_carriers(cell, surface)):
         carrier = smooth(raw, normals)
@@ -179,8 +197,13 @@ def pass_geometries(cell: Cell, corner: float | None = None) -> list[PassGeometr
                             cell.path, "carrier")
         span = (loops * pat.a + excess) * k
         s0 = margin_along + (usable - span) / 2
+        widths, mean = None, corner
+        if per_pass:
+            widths = np.asarray(corner[i], dtype=float)
+            at = widths[np.clip(corner_quarters(pat.type, loops), 0, len(widths) - 1)]
+            mean = float(at.mean()) if at.size else 0.0
         out.append(PassGeometry(i, carrier, surface, cell.workpiece.pose.matrix, pat.type, pat.R, pat.a,
-                                pat.pitch, corner, tool.radius - tool.penetration, s0, loops))
+                                pat.pitch, float(mean), tool.radius - tool.penetration, s0, loops, widths))
     return out
 
 
@@ -189,4 +212,4 @@ def build_toolpath(cell: Cell, corner: float | None = None) -> Toolpath:
     geoms = tuple(pass_geometries(cell, corner))
     spl = cell.pattern.samples_per_loop
     return Toolpath(tuple(g.sample(spl) for g in geoms), cell.pattern.type, cell.process.loop_time, spl,
-                    geoms, geoms[0].corner if geoms else 0.0)
+                    geoms, max((g.largest_corner for g in geoms), default=0.0))

@@ -116,7 +116,8 @@ def test_obstacle_rules_out_the_default_branch():
 
 
 def test_screen_finds_the_plunging_retract_and_the_search_lifts_it():
-    cell = rp.load_cell(CELLS / "plate-spindle-yaw45.yaml")
+    # (at 90°, the ruckig retract out of the moving pass end dips the abrasive into the part)
+    cell = rp.load_cell(CELLS / "plate-spindle-yaw90.yaml")
     m = plan_motion(cell)
     s = screen_motion(m)
     assert not s["ok"] and s["problem"] == "plunge" and "retract" in s["plunge_where"]

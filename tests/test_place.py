@@ -102,7 +102,7 @@ def test_a_fixed_tool_out_of_reach_gets_a_placement_that_plans(far_tool, tmp_pat
     assert r.ok and r.move == "tool" and r.carried == ["spindle_stand"], r.rows
     by = {(r_["x"], r_["yaw"]): r_ for r_ in r.rows}
     assert all(by[2200.0, yaw]["why"] == "reach" for yaw in (0.0, 90.0))
-    assert by[700.0, 0.0]["reach_margin"] > 0 and by[700.0, 0.0] is r.best
+    assert r.best["x"] == 700.0 and r.best["reach_margin"] > 0 and r.best in (by[700.0, 0.0], by[700.0, 90.0])
     # the stand turns with the tool about the vertical through the TCP
     c = yaml.safe_load((out / by[700.0, 90.0]["cell"]).read_text())
     assert c["tool"]["pose"] == {"xyz": [700.0, 0.0, 400.0], "rpy": [-90.0, 0.0, 90.0]}
@@ -110,7 +110,8 @@ def test_a_fixed_tool_out_of_reach_gets_a_placement_that_plans(far_tool, tmp_pat
     assert np.allclose(stand["xyz"], [509.0, 0.0, 180.0]) and math.isclose(stand["rpy"][2], 90.0)
     placed = yaml.safe_load((out / "placed.yaml").read_text())
     assert placed["tool"]["pose"]["xyz"] == [700.0, 0.0, 400.0] and "pose" not in placed["workpiece"]
-    assert placed["obstacles"][0]["pose"]["xyz"] == [700.0, 191.0, 180.0]
+    stand = {0.0: [700.0, 191.0, 180.0], 90.0: [509.0, 0.0, 180.0]}[r.best["yaw"]]  # carried with the tool
+    assert placed["obstacles"][0]["pose"]["xyz"] == stand
     assert rp.plan(out / "placed.yaml").ok
     # the robot base instead: the same relative geometry has the same reach margin
     r2 = place(far_tool, tmp_path / "robot", move="robot", region={"x": [0.0, 1500.0], "y": [0.0]}, top=1,

@@ -15,7 +15,9 @@ from robotpolish.analysis import ContactModel, ToolMotion, advise, analyse, cont
 from robotpolish.analysis.densities import ideal_outer_share, periodic_cv
 from robotpolish.cell import load_cell
 from robotpolish.model import build_cell_model
-from robotpolish.patterns import corner_halfwidth, corner_radius, tri
+from robotpolish.corners import corner_loop_times
+from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
+from robotpolish.timing import max_uniform_rate, pass_spline
 from robotpolish.toolpath import build_toolpath, pass_geometries
 
 PHYS = {"process.preston": 1e-7, "process.force": 20.0, "tool.g_ratio": 4.0}  # mm²/N, N, -
@@ -105,6 +107,29 @@ def test_corner_radius_is_v2_over_a():
         assert corner_halfwidth(corner_radius(R, d), R) == pytest.approx(d, rel=1e-12)
 
 
+def test_per_corner_rounding_keeps_the_wave():
+    """One half-width per corner: uniform widths give the uniform wave; any widths keep every apex
+    at exactly +-1 and the stroke speed continuous; each corner's blend has its own v²/A."""
+    u = np.linspace(0, 4, 320001)
+    for d in (0.0, 0.03, 0.11):
+        for shift in (0.0, 0.25):
+            assert np.abs(tri(u, np.full(17, d), shift) - tri(u, d, shift)).max() < 1e-13
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.005, 0.12, 17)
+    y = tri(u, w)
+    apex = np.arange(1, 16, 2) / 4  # corners of tri at u = 1/4 + k/2
+    assert np.allclose(tri(apex, w), np.where(np.arange(8) % 2, -1.0, 1.0), atol=1e-14)
+    assert y.max() <= 1 + 1e-14 and y.min() >= -1 - 1e-14
+    v = np.diff(y) / np.diff(u)
+    assert np.abs(np.diff(v)).max() < 0.01  # no velocity step anywhere (a sharp corner steps by ~8)
+    R, T = 0.012, 0.5
+    for q in (3, 5, 9):  # the blend at u = q/4 reverses with A = 4R alpha / (δ T²), each side its own alpha
+        near = np.abs(u[1:-1] - q / 4) < w[q] / 2
+        acc = np.abs(np.diff(v))[near[:len(v) - 1]].max() / (u[1] - u[0]) * R / T**2
+        alpha = max(1 / (1 - w[q] - w[q - 2]), 1 / (1 - w[q] - w[q + 2]))  # the strokes arriving and leaving
+        assert acc == pytest.approx(4 * R * alpha / (w[q] * T**2), rel=0.02)
+
+
 @pytest.fixture(scope="module")
 def plate_plan(tmp_path_factory):
     cell = load_cell(CELLS / "plate.yaml", PHYS)
@@ -141,6 +166,28 @@ def test_report_has_real_units_and_fk_agrees(plate_plan):
         tot += np.sum(dt[s])
     assert m["wear_outer_share"] == pytest.approx(share / tot, abs=0.01)
     assert m["sharp_loop_time_s"] > cell.process.loop_time if "sharp_loop_time_s" in m else True
+
+
+def test_each_corner_gets_the_rounding_it_needs(plate_plan):
+    """Automatic rounding per corner: every corner holds the loop time, none is rounded far beyond its
+    need, and the two stroke ends of the plate (one nearer the robot) get different roundings."""
+    cell, p, _ = plate_plan
+    corner, T = p.motion.corner, cell.process.loop_time
+    assert corner.rate.holds and corner.mode == "automatic"
+    rounded = []
+    for g, pj in zip(p.toolpath.geometries, p.joint_path.passes):
+        q = corner_quarters(g.kind, g.loops)
+        w = g.corners[q]
+        t = corner_loop_times(pj, max_uniform_rate(pass_spline(pj.u, pj.q), p.motion.limits), g.kind, g.loops,
+                              0.15)[1]
+        assert t.max() <= T * (1 + 1e-9)
+        rounded.append(t[w > 0] / T)
+        peaks, troughs = w[0::2], w[1::2]
+        assert abs(np.median(peaks) - np.median(troughs)) > 0.02  # not one width for all
+    assert np.quantile(np.concatenate(rounded), 0.05) > 0.85  # at most ~15 % of loop time to spare
+    j = corner.to_json()
+    assert j["halfwidth_min_loops"] < j["halfwidth_loops"] == pytest.approx(p.toolpath.corner)
+    assert p.report["metrics"]["corner_radius_min_mm"] < p.report["metrics"]["corner_radius_mm"]
 
 
 def test_following_the_advice_improves_its_figure(plate_plan):

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..patterns import corner_parameters
+from ..patterns import corner_parameters, corner_quarters
 from ._common import ProgramInfo, comment_lines
 
 #: 840D comment lines kept well inside the control's block length (512 characters)
@@ -45,10 +45,13 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 
 
 def block_boundaries(geom, samples_per_loop: int, samples_per_block: int = SAMPLES_PER_BLOCK) -> np.ndarray:
-    """Block end parameters ``u`` [loops] for one pass: every n-th sample plus the corners."""
+    """Block end parameters ``u`` [loops] for one pass: every n-th sample plus the sharp corners."""
     n = geom.loops * samples_per_loop
     u = np.arange(0, n + 1, samples_per_block) / samples_per_loop
-    if geom.corner <= 0:
+    if geom.corners is not None:  # per-corner rounding: the sharp ones
+        q = corner_quarters(geom.kind, geom.loops)
+        u = np.concatenate([u, q[geom.corners[np.clip(q, 0, len(geom.corners) - 1)] <= 0] / 4.0])
+    elif geom.corner <= 0:
         c = np.array(corner_parameters(geom.kind))
         if len(c):
             u = np.concatenate([u, (np.arange(geom.loops + 1)[:, None] + c[None, :]).ravel()])

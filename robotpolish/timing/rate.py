@@ -113,6 +113,8 @@ class UniformRate:
         u: pattern parameter where it binds [loops].
         kind: ``"velocity"`` or ``"acceleration"``: which limit binds.
         interval_rate: (n-1,) largest constant rate on each waypoint interval [loops/s].
+        interval_acceleration: (n-1,) whether the acceleration limit (not the velocity limit) binds
+            there.
     """
 
     rate_max: float
@@ -121,6 +123,7 @@ class UniformRate:
     u: float
     kind: str
     interval_rate: np.ndarray = field(repr=False)
+    interval_acceleration: np.ndarray | None = field(default=None, repr=False)
 
     def allows(self, loop_time: float) -> bool:
         """True if the constant rate ``1/loop_time`` [s] keeps every joint within its limits."""
@@ -176,6 +179,9 @@ def max_uniform_rate(spline: CubicSpline, limits: JointLimits) -> UniformRate:
         ra = np.sqrt(limits.acceleration / d2)
     r = np.minimum(rv, ra)
     interval_rate = r.min(axis=1)
+    jmin = np.argmin(r, axis=1)
+    rows = np.arange(len(r))
+    interval_acc = ra[rows, jmin] < rv[rows, jmin]
     i, j = np.unravel_index(np.argmin(r), r.shape)
     rate = float(r[i, j])
     if rv[i, j] <= ra[i, j]:
@@ -183,6 +189,7 @@ def max_uniform_rate(spline: CubicSpline, limits: JointLimits) -> UniformRate:
     else:
         kind, tau = "acceleration", tau2[i, j]
     interval_rate.setflags(write=False)
+    interval_acc.setflags(write=False)
     return UniformRate(
         rate_max=rate,
         min_feasible_loop_time_s=1.0 / rate if rate > 0 else np.inf,
@@ -190,4 +197,5 @@ def max_uniform_rate(spline: CubicSpline, limits: JointLimits) -> UniformRate:
         u=float(spline.x[i] + tau),
         kind=kind,
         interval_rate=interval_rate,
+        interval_acceleration=interval_acc,
     )
