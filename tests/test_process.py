@@ -13,9 +13,10 @@ from conftest import CELLS
 import robotpolish as rp
 from robotpolish.analysis import ContactModel, ToolMotion, advise, analyse, contact_map, surface_grid, triangular_feeds
 from robotpolish.analysis.densities import ideal_outer_share, periodic_cv
+from robotpolish.analysis.summary import COVERING_CV_LIMIT
 from robotpolish.cell import load_cell
-from robotpolish.model import build_cell_model
 from robotpolish.corners import corner_loop_times
+from robotpolish.model import build_cell_model
 from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
 from robotpolish.timing import max_uniform_rate, pass_spline
 from robotpolish.toolpath import build_toolpath, pass_geometries
@@ -200,3 +201,24 @@ def test_following_the_advice_improves_its_figure(plate_plan):
         before = p.analysis.metrics.get(a.figure, p.report["metrics"].get(a.figure))
         after = again.analysis.metrics.get(a.figure, again.report["metrics"].get(a.figure))
         assert (after < before) if a.better == "lower" else (after > before), (a.text, before, after)
+
+
+EXAMPLES = sorted(p.name for p in CELLS.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_every_advice_line_improves_its_figure_on_every_example_cell(name):
+    """Each example cell: every advice line that names a change, applied once and planned again,
+    improves the figure it names (plate-coarse-spade.yaml is the cell where the covering advice fires)."""
+    cell = load_cell(CELLS / name)
+    p = rp.plan(cell)
+    adv = [a for a in advise(p.analysis, cell, p.program.metrics, p.motion.corner) if a.changes]
+    if name == "plate-coarse-spade.yaml":
+        assert [a.changes for a in adv if a.figure == "removal_along_cv"] == [{"pattern.type": "triangular",
+                                                                                "pattern.a": 16.0}]
+    for a in adv:
+        again = rp.plan(load_cell(CELLS / name, a.changes))
+        before, after = p.analysis.metrics[a.figure], again.analysis.metrics[a.figure]
+        assert (after < before) if a.better == "lower" else (after > before), (a.text, before, after)
+        if a.figure == "removal_along_cv":  # the covering advice converges: within the limit at once
+            assert after < COVERING_CV_LIMIT < before

@@ -1,0 +1,50 @@
+# The flat plate with a coarse Spade: a feed of 30 mm per loop and a light touch (0.02 mm) leave
+# bands along the carrier that the contact patch cannot smooth. The plan passes every check; its
+# advice says what to change (the Triangular pattern at a = 16 mm, 2R/a + 1/2 an integer), and
+# following it brings the removal along the carrier within the limit.
+# Lengths in mm, angles in degrees (see shared/cell-format.md).
+name: flat-plate-coarse-spade
+units: mm
+
+robot:
+  model: ur10
+  base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}
+
+tool:                          # right-angle spindle: tool axis across the flange axis
+  mount: {xyz: [0, 0, 150], rpy: [0, 90, 0]}
+  radius: 16
+  length: 32
+  penetration: 0.02
+  spindle_rpm: 3000
+
+workpiece:
+  pose: {xyz: [700, 0, 200], rpy: [0, 0, 0]}
+  surface: {type: plane, size: [120, 80]}
+
+carrier:
+  type: raster
+  direction: x
+  step_over: 32
+  margin: 10
+
+pattern:
+  type: spade
+  R: 12
+  a: 30
+  pitch: 2.5
+  samples_per_loop: 64
+
+process:
+  loop_time: 0.5
+  approach: 20
+
+limits:
+  velocity_scale: 1.0
+  acceleration_scale: 1.0
+
+obstacles:
+  - {name: fixture, type: box, size: [160, 120, 150], pose: {xyz: [700, 0, 114]}}   # top 11 mm below the surface (10 mm plate)
+
+export:
+  formats: [csv, sinumerik]
+  sample_time: 0.008
