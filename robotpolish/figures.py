@@ -39,6 +39,10 @@ ENVELOPE_BUCKETS = 400
 #: Pillow PNG options: fast zlib level (the figures are flat colours; files ~1.3x larger, encoded ~3x faster)
 PNG_OPTIONS = {"compress_level": 1}
 LINK_SHADE = "#d9d9d9"
+#: axes titles at the top of their axes (where matplotlib's automatic placement puts them in these
+#: figures, none having ticks on top), given so that drawing does not measure every tick label to
+#: find it
+TITLE_Y = 1.0
 JOINT_COLOURS = ["#1f5fa8", "#e07b00", "#2e8b57", "#b03a2e", "#7d3c98", "#5d6d7e", "#17a589", "#a04000"]
 
 
@@ -205,7 +209,8 @@ def _joint_png(trajectory, values: np.ndarray, unit: str, title: str,
             if abs(lim - (lo if side == "min" else hi)) <= span:
                 ax.axhline(lim, color="#c0392b", ls="--", lw=1)
             notes.append(f"{side} {lim:.0f} (margin {margin:.0f})")
-        ax.set_title(f"{names[j]}" + (f"   limits: {', '.join(notes)}" if notes else ""), fontsize=8, loc="left")
+        ax.set_title(f"{names[j]}" + (f"   limits: {', '.join(notes)}" if notes else ""), fontsize=8, loc="left",
+                     y=TITLE_Y)
         ax.set_ylabel(unit, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, lw=0.3)
@@ -234,7 +239,7 @@ def _ratio_png(trajectory, values: np.ndarray, limit: np.ndarray, title: str) ->
     ax.set_xlim(float(t[0]), float(t[-1]))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("% of the limit")
-    ax.set_title(title + " (red: the limit; grey: link moves)", fontsize=10)
+    ax.set_title(title + " (red: the limit; grey: link moves)", fontsize=10, y=TITLE_Y)
     ax.grid(True, lw=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, frameon=False)
     _fixed_layout(fig, left=0.75, right=2.3, top=0.4, bottom=0.55)
@@ -255,7 +260,7 @@ def _rate_png(trajectory, loop_time: float) -> bytes:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("du/dt · loop time [-]")
     ax.set_title(f"Time proportionality (loop time {loop_time:g} s; 1 = u proportional to time; grey: link moves)",
-                 fontsize=10)
+                 fontsize=10, y=TITLE_Y)
     ax.grid(True, lw=0.3)
     ax.legend(loc="lower right", fontsize=8)
     _fixed_layout(fig, left=0.8, top=0.4, bottom=0.55)
@@ -314,7 +319,8 @@ def _surface_map(cm, values, label: str, title: str):
     if cm.region.any():
         ax.contour(G.a * mm, G.b * mm, cm.region.T.astype(float), [0.5], colors="w", linewidths=0.8)
     ax.set_aspect("equal")
-    ax.set(xlabel="along the carrier a, part frame [mm]", ylabel="across the carrier b, part frame [mm]", title=title)
+    ax.set(xlabel="along the carrier a, part frame [mm]", ylabel="across the carrier b, part frame [mm]")
+    ax.set_title(title, y=TITLE_Y)
     return fig
 
 
@@ -350,8 +356,8 @@ def analysis_figures(analysis) -> list[Figure]:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(U1i * mm, U2i * mm, "-", color="0.7", lw=3, label="ideal pattern")
     ax.plot(co.U1[sel][w] * mm, co.U2[sel][w] * mm, ".-", ms=3, lw=0.8, label="measured")
-    ax.set(xlabel="U1 along the carrier, pattern plane [mm]", ylabel="U2 along the tool axis [mm]",
-           title=f"{name}: pattern in its plane (loops 2–3 of pass {p0})")
+    ax.set(xlabel="U1 along the carrier, pattern plane [mm]", ylabel="U2 along the tool axis [mm]")
+    ax.set_title(f"{name}: pattern in its plane (loops 2–3 of pass {p0})", y=TITLE_Y)
     ax.set_aspect("equal")
     ax.legend(loc="upper right", fontsize=8)
     save(fig, "pattern", "pattern in its plane")
@@ -365,10 +371,10 @@ def analysis_figures(analysis) -> list[Figure]:
     ax.plot(v * mm, wear_density(analysis.pattern, v, R) / mm, "k--", lw=0.8,
             label="the paper's ideal (sharp corners)")
     ax.set_ylim(0, 2.5 * np.nanmax(kin.wear_ref[np.abs(0.5 * (e[1:] + e[:-1])) < 0.9 * R]) / mm)
-    ax.set(xlabel="position along the tool axis U2 [mm]", ylabel="density [1/mm]",
-           title=f"wear: CV {analysis.metrics['wear_cv']:.3f} (ideal {_fmt(analysis.metrics.get('wear_ideal_cv'))}),"
+    ax.set(xlabel="position along the tool axis U2 [mm]", ylabel="density [1/mm]")
+    ax.set_title(f"wear: CV {analysis.metrics['wear_cv']:.3f} (ideal {_fmt(analysis.metrics.get('wear_ideal_cv'))}),"
                  f" outer 10 % {_fmt(analysis.metrics.get('wear_outer_share'), '.2f')} "
-                 f"(ideal {_fmt(analysis.metrics.get('wear_outer_share_ideal'), '.2f')})")
+                 f"(ideal {_fmt(analysis.metrics.get('wear_outer_share_ideal'), '.2f')})", y=TITLE_Y)
     ax.legend(fontsize=8)
     save(fig, "wear", "tool wear density")
 
@@ -380,17 +386,17 @@ def analysis_figures(analysis) -> list[Figure]:
     vv = np.linspace(he[0], he[-1], 400)[1:-1]
     if analysis.pattern in ("trochoid", "spade", "triangular"):
         axs[0].plot(vv * mm, covering_density(analysis.pattern, vv, R, a) / mm, "k--", lw=0.8, label="eq. 13/14")
-    axs[0].set(xlabel="U1 - a k over the first half loop [mm]", ylabel="density [1/mm]",
-               title="covering, first half of each loop")
+    axs[0].set(xlabel="U1 - a k over the first half loop [mm]", ylabel="density [1/mm]")
+    axs[0].set_title("covering, first half of each loop", y=TITLE_Y)
     pe = kin.periodic_edges
     axs[1].stairs(kin.periodic / mm, pe * mm, fill=True, alpha=0.5, label="measured")
     axs[1].stairs(kin.periodic_ref / mm, pe * mm, color="k", label="analytic (periodic sum), this rounding")
     axs[1].stairs(_reference_periodic(analysis.pattern, R, a, 0.0, pe) / mm, pe * mm, color="k", ls="--", lw=0.8,
                   label="the paper's ideal (sharp corners)")
     axs[1].set_ylim(0, None)
-    axs[1].set(xlabel="U1 mod a [mm]", ylabel="density [1/mm]",
-               title=f"covering over many loops, CV {analysis.metrics['periodic_cv']:.3f} "
-                     f"(ideal {_fmt(analysis.metrics.get('coverage_ideal_cv'))})")
+    axs[1].set(xlabel="U1 mod a [mm]", ylabel="density [1/mm]")
+    axs[1].set_title(f"covering over many loops, CV {analysis.metrics['periodic_cv']:.3f} "
+                     f"(ideal {_fmt(analysis.metrics.get('coverage_ideal_cv'))})", y=TITLE_Y)
     for x in axs:
         x.legend(fontsize=8)
     fig.suptitle(name)
@@ -400,8 +406,8 @@ def analysis_figures(analysis) -> list[Figure]:
     fig, ax = plt.subplots(figsize=(9, 3.5))
     im = ax.pcolormesh(kin.map_U1_edges * mm, kin.map_U2_edges * mm, kin.map.T / mm ** 2, shading="flat")
     fig.colorbar(im, ax=ax, label="density [1/mm²]")
-    ax.set(xlabel="U1 [mm]", ylabel="U2 [mm]",
-           title=f"{name}: time density in the pattern plane, pass {kin.cover_pass}, steady loops")
+    ax.set(xlabel="U1 [mm]", ylabel="U2 [mm]")
+    ax.set_title(f"{name}: time density in the pattern plane, pass {kin.cover_pass}, steady loops", y=TITLE_Y)
     save(fig, "covering2d", "covering in the pattern plane", right=0.1)
 
     cm = analysis.contact
@@ -436,8 +442,8 @@ def analysis_figures(analysis) -> list[Figure]:
                    label="figures taken here (touching, less the fall-off)")
         ax.stairs(kin.wear / mm, -kin.wear_edges[::-1] * mm, color="k", lw=0.8, baseline=None,
                   label="kinematic (U2 density, mirrored)")
-        ax.set(xlabel="position along the tool axis from the TCP z [mm]", ylabel="density [1/mm]",
-               title=f"{name}: tool wear profile, CV {cm.metrics['tool_wear_cv']:.3f}")
+        ax.set(xlabel="position along the tool axis from the TCP z [mm]", ylabel="density [1/mm]")
+        ax.set_title(f"{name}: tool wear profile, CV {cm.metrics['tool_wear_cv']:.3f}", y=TITLE_Y)
         ax.legend(fontsize=8)
         save(fig, "toolwear", "tool wear profile")
     return figs

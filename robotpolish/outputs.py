@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RobotpolishError, Terminated
-from .exporters._common import format_rows
+from .exporters.joint_csv import fixed_columns_text
 from .toolpath import Toolpath
 
 #: what robotpolish writes into an output folder (an older output has no marker file)
@@ -159,7 +159,7 @@ def _lock(out: Path):
 def toolpath_csv_text(toolpath: Toolpath) -> str:
     """``toolpath.csv``: header ``pass,u,x,y,z,ax,ay,az``; TCP [m] and unit tool axis, world frame."""
     blocks = [np.column_stack([np.full(len(p), p.index), p.u, p.positions, p.axes]) for p in toolpath.passes]
-    return "pass,u,x,y,z,ax,ay,az\n" + format_rows("%d,%.6f" + ",%.9f" * 6 + "\n", np.concatenate(blocks))
+    return "pass,u,x,y,z,ax,ay,az\n" + fixed_columns_text(np.concatenate(blocks), [None, 6, *[9] * 6])
 
 
 def write_toolpath_csv(path: Path, toolpath: Toolpath) -> None:

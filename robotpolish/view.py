@@ -256,12 +256,39 @@ def _joint_poses(model, data, Q: np.ndarray) -> np.ndarray:
 
 
 def _quaternions(R: np.ndarray) -> np.ndarray:
-    """(k, 4) quaternions (x, y, z, w) of rotations (k, 3, 3), signs kept continuous."""
-    Qs = np.array([pin.Quaternion(r).coeffs() for r in R])  # (x, y, z, w)
-    for k in range(1, len(Qs)):
-        if Qs[k] @ Qs[k - 1] < 0:
-            Qs[k] = -Qs[k]
-    return Qs
+    """(k, 4) quaternions (x, y, z, w) of rotations (k, 3, 3), signs kept continuous (each one's
+    dot product with the one before it >= 0).
+
+    Eigen's ``Quaternion(R)`` (Shepperd: from the trace where it is positive, else from the largest
+    diagonal element), all rows at once.
+    """
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    n = len(R)
+    Q = np.empty((n, 4))
+    tr = np.trace(R, axis1=1, axis2=2)
+    pos = tr > 0
+    t = np.sqrt(np.maximum(tr[pos] + 1.0, 0.0))
+    Rp = R[pos]
+    Q[pos, 3] = 0.5 * t
+    Q[pos, 0] = (Rp[:, 2, 1] - Rp[:, 1, 2]) * (0.5 / t)
+    Q[pos, 1] = (Rp[:, 0, 2] - Rp[:, 2, 0]) * (0.5 / t)
+    Q[pos, 2] = (Rp[:, 1, 0] - Rp[:, 0, 1]) * (0.5 / t)
+    d = np.diagonal(R, axis1=1, axis2=2)
+    first = np.where(d[:, 1] > d[:, 0], 1, 0)
+    first = np.where(d[:, 2] > d[np.arange(n), first], 2, first)
+    for i in range(3):  # the largest diagonal element is R[i, i]
+        rows = np.flatnonzero(~pos & (first == i))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        Ri = R[rows]
+        t = np.sqrt(np.maximum(Ri[:, i, i] - Ri[:, j, j] - Ri[:, k, k] + 1.0, 0.0))
+        Q[rows, i] = 0.5 * t
+        h = 0.5 / np.where(t > 0, t, 1.0)
+        Q[rows, 3] = (Ri[:, k, j] - Ri[:, j, k]) * h
+        Q[rows, j] = (Ri[:, j, i] + Ri[:, i, j]) * h
+        Q[rows, k] = (Ri[:, k, i] + Ri[:, i, k]) * h
+    flips = np.einsum("ij,ij->i", Q[1:], Q[:-1]) < 0
+    sign = np.cumprod(np.concatenate([[1.0], np.where(flips, -1.0, 1.0)]))
+    return Q * sign[:, None]
 
 
 # --------------------------------------------------------------------------- scene

@@ -1,0 +1,39 @@
+"""The vectorised CSV formatting (joints.csv, toolpath.csv) is byte-identical to Python's ``%``."""
+
+import numpy as np
+import pytest
+
+from robotpolish.exporters._common import format_rows
+from robotpolish.exporters.joint_csv import fixed_columns_text
+
+SPECIAL = [0.0, -0.0, 0.5, -0.5, 1.5, 2.5, 99.5, -99.5, 0.0009765625, -0.0009765625, 1e-12, -1e-12, 5e-7, 1.5e-6,
+           1 / 3, 9.9999999995, 9.9999999994999, 0.9999999995, 123456789.123456789, 4503599627.3705, 1e14,
+           np.nan, np.inf, -np.inf]
+
+
+def _reference(columns, digits):
+    return format_rows(",".join("%d" if d is None else f"%.{d}f" for d in digits) + "\n", columns)
+
+
+@pytest.mark.parametrize("digits", [[6, 9, 9, 9, None, 9], [0, 1, 3, 12, None, 15], [9, 9, 2, 2, None, None]])
+def test_fixed_columns_text_matches_python_formatting(digits):
+    rng = np.random.default_rng(7)
+    n = 20000
+    cols = np.column_stack([rng.normal(0, 3, n), rng.uniform(-1000, 1000, n), np.round(rng.normal(0, 1, n), 9),
+                            np.ldexp(rng.integers(-2 ** 20, 2 ** 20, n), -rng.integers(0, 30, n)),
+                            rng.integers(-1, 40, n).astype(float), rng.normal(0, 1e-9, n)])
+    cols[: len(SPECIAL), 0] = SPECIAL
+    cols[: len(SPECIAL), 3] = SPECIAL[::-1]
+    cols[rng.integers(0, n, 300), 5] = np.nan
+    for j, d in enumerate(digits):
+        if d is None:  # %d takes finite values only
+            cols[:, j] = np.where(np.isfinite(cols[:, j]), cols[:, j], -1.0)
+    assert fixed_columns_text(cols, digits) == _reference(cols, digits)
+
+
+def test_fixed_columns_text_edges():
+    assert fixed_columns_text(np.zeros((0, 3)), [1, 2, None]) == ""
+    assert fixed_columns_text(np.array([[1.0]]), [None]) == "1\n"
+    assert fixed_columns_text(np.array([-0.0, -0.7, 2.9]), [None]) == "0\n0\n2\n"
+    big = np.array([[1e300, -2.5], [1.0, 2 ** 53 + 2.0]])  # beyond exact integers: Python's own text
+    assert fixed_columns_text(big, [3, None]) == _reference(big, [3, None])
