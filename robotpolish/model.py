@@ -34,6 +34,7 @@ and fixture, minus adjacent and disabled pairs).
 from __future__ import annotations
 
 import logging
+import math
 import weakref
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -212,20 +213,29 @@ class CellModel:
 
     def frame_poses(self, frame: int, Q) -> np.ndarray:
         """(n, 4, 4) world poses of model frame ``frame`` (id) for joint rows ``Q`` (n, 6) [rad],
-        vectorised from 16 rows on (see :meth:`tcp_poses`)."""
+        vectorised from 16 rows on (see :meth:`tcp_poses`; only the joints the frame hangs from are
+        composed)."""
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
-        frames = self.joint_frames(Q) if len(Q) >= 16 else None
-        if frames is None:
+        chain = _revolute_chain(self.model) if len(Q) >= 16 else None
+        if chain is None:
             return self._frame_poses_pinocchio(frame, Q)
-        Rs, ps = frames
         f = self.model.frames[frame]
-        n = len(Q)
         jf = f.parentJoint
-        out = np.zeros((n, 4, 4))
-        F2 = Rs[jf].reshape(-1, 3)
-        out[:, :3, :3] = (F2 @ f.placement.rotation).reshape(n, 3, 3)
-        out[:, :3, 3] = ps[jf] + (F2 @ f.placement.translation).reshape(n, 3)
-        out[:, 3, 3] = 1.0
+        keep = _ancestors(self.model, jf)
+        n = len(Q)
+        out = np.empty((n, 4, 4))
+        out[:, 3] = (0.0, 0.0, 0.0, 1.0)
+        FRt, Ft = np.ascontiguousarray(f.placement.rotation.T), np.array(f.placement.translation)
+        QT = np.ascontiguousarray(Q.T)
+        for a in range(0, n, _FK_CHUNK):
+            b = min(n, a + _FK_CHUNK)
+            R, p = _compose(chain, QT[:, a:b], keep)
+            if R[jf] is None:  # a frame on the world
+                out[a:b, :3, :3] = f.placement.rotation
+                out[a:b, :3, 3] = Ft
+                continue
+            np.matmul(FRt, R[jf], out=out[a:b, :3, :3].transpose(1, 2, 0))
+            np.add(p[jf], np.matmul(Ft, R[jf]), out=out[a:b, :3, 3].T)
         rows = np.unique(np.r_[0, n - 1, np.linspace(0, n - 1, 8).astype(int)])
         if np.abs(self._frame_poses_pinocchio(frame, Q[rows]) - out[rows]).max() > 1e-12:
             log.warning("vectorised forward kinematics disagree with Pinocchio; using Pinocchio row by row")
@@ -245,35 +255,49 @@ class CellModel:
     def joint_frames(self, Q):
         """World rotations and origins of every joint of the model for joint rows ``Q`` (n, nq)
         [rad], composed for all rows at once (revolute joints: the model's own joint placements
-        and axes): ``(Rs, ps)``, lists over the joints of (n, 3, 3) and (n, 3) [m] arrays, index 0
-        the world; None for other joint types."""
+        and axes; see :func:`_compose`): ``(Rs, ps)``, lists over the joints of (n, 3, 3) and
+        (n, 3) [m] arrays, index 0 the world; None for other joint types."""
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
-        m = self.model
-        axes = []
-        for j in m.joints[1:]:
-            name = j.shortname()
-            if name in _AXES and j.nq == 1:
-                axes.append(np.array(_AXES[name]))
-            elif name == "JointModelRevoluteUnaligned" and j.nq == 1:
-                axes.append(np.asarray(j.extract().axis, dtype=float))
-            else:
-                return None
-        n = len(Q)
-        Rs = [np.broadcast_to(np.eye(3), (n, 3, 3))]
-        ps = [np.zeros((n, 3))]
-        for k in range(1, m.njoints):
-            a = axes[k - 1]
-            th = Q[:, m.joints[k].idx_q]
-            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            J = m.jointPlacements[k]
-            par = m.parents[k]
-            P2 = Rs[par].reshape(-1, 3)  # (3n, 3): 2-D products instead of n small ones
-            ps.append(ps[par] + (P2 @ J.translation).reshape(n, 3))
-            A2 = P2 @ J.rotation
-            # A Rot(a, th) = A + sin(th) A K + (1 - cos(th)) A K^2 (Rodrigues)
-            Rs.append((A2 + np.repeat(np.sin(th), 3)[:, None] * (A2 @ K)
-                       + np.repeat(1.0 - np.cos(th), 3)[:, None] * (A2 @ (K @ K))).reshape(n, 3, 3))
+        chain = _revolute_chain(self.model)
+        if chain is None:
+            return None
+        n, nj = len(Q), self.model.njoints
+        Rs = [np.broadcast_to(np.eye(3), (n, 3, 3))] + [np.empty((n, 3, 3)) for _ in range(1, nj)]
+        ps = [np.zeros((n, 3))] + [np.empty((n, 3)) for _ in range(1, nj)]
+        keep = frozenset(range(1, nj))
+        QT = np.ascontiguousarray(Q.T)
+        for a in range(0, n, _FK_CHUNK):
+            b = min(n, a + _FK_CHUNK)
+            R, p = _compose(chain, QT[:, a:b], keep)
+            for k in range(1, nj):
+                Rs[k][a:b] = R[k].transpose(2, 0, 1)
+                ps[k][a:b] = p[k].T
         return Rs, ps
+
+    def joint_steps(self, Q):
+        """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:
+        ``(d_origin, d_rot)``, both (njoints, n-1): the distance between the joint's origins [m]
+        and the spectral norm of the difference of its world rotations, ``|R_k+1 - R_k|_F / sqrt(2)``
+        [-] (the two nonzero singular values of a rotation difference are equal); row 0 (the
+        world) zeros. The frames of :meth:`joint_frames`, never stored whole; None for other joint
+        types."""
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+        chain = _revolute_chain(self.model)
+        if chain is None:
+            return None
+        n, nj = len(Q), self.model.njoints
+        d_origin, d_rot = np.zeros((nj, max(n - 1, 0))), np.zeros((nj, max(n - 1, 0)))
+        keep = frozenset(range(1, nj))
+        QT = np.ascontiguousarray(Q.T)
+        for a in range(0, n - 1, _FK_CHUNK):
+            b = min(n - 1, a + _FK_CHUNK)  # intervals a .. b-1: rows a .. b
+            R, p = _compose(chain, QT[:, a: b + 1], keep)
+            for k in range(1, nj):
+                dp = np.diff(p[k], axis=1)
+                d_origin[k, a:b] = np.sqrt(np.einsum("rc,rc->c", dp, dp))
+                dR = np.diff(R[k], axis=2).reshape(9, -1)
+                d_rot[k, a:b] = np.sqrt(np.einsum("rc,rc->c", dR, dR)) / math.sqrt(2.0)
+        return d_origin, d_rot
 
     def frame_pose(self, name: str, q) -> np.ndarray:
         """(4, 4) pose of any model frame (e.g. the flange) in the world frame [m]."""
@@ -350,13 +374,23 @@ class CellModel:
         tool = self.cell.tool
         return _interference(self.cell.workpiece.surface, c, a, tool.radius, tool.length / 2, self)
 
-    def hull_distance(self, geometry: int, gdata: pin.GeometryData) -> float:
+    def hull_distance(self, geometry: int, gdata: pin.GeometryData, workpiece=None) -> float:
         """Distance [m] from geometry ``geometry`` to the convex hull of a mesh workpiece: a lower
         bound of its distance to the mesh (the hull contains the mesh; equal on convex parts),
-        ~20x cheaper. Placements from ``gdata`` (``pin.updateGeometryPlacements`` first)."""
+        ~20x cheaper. Placements from ``gdata`` (``pin.updateGeometryPlacements`` first);
+        ``workpiece``: the workpiece's placement in them, :meth:`hull_placement` (read from
+        ``gdata`` when not given)."""
         go = self.collision_model.geometryObjects[geometry]
-        return float(coal.distance(self.workpiece_hull, _to_coal(gdata.oMg[self.workpiece_geometry]), go.geometry,
-                                   _to_coal(gdata.oMg[geometry]), coal.DistanceRequest(), coal.DistanceResult()))
+        req, res = _HULL_QUERY
+        res.clear()
+        oMg = gdata.oMg
+        if workpiece is None:
+            workpiece = _to_coal(oMg[self.workpiece_geometry])
+        return float(coal.distance(self.workpiece_hull, workpiece, go.geometry, _to_coal(oMg[geometry]), req, res))
+
+    def hull_placement(self, gdata: pin.GeometryData):
+        """The workpiece's placement in ``gdata`` as :meth:`hull_distance` takes it (a coal transform)."""
+        return _to_coal(gdata.oMg[self.workpiece_geometry])
 
     def _mesh_interference(self) -> float:
         gm, gd = self.collision_model, self.collision_data
@@ -452,6 +486,9 @@ def _clearance_data(cm: CellModel, kinds: tuple) -> tuple[pin.GeometryModel, pin
     return per[kinds]
 
 
+#: the request (never changed by a query) and result (cleared before each) of :meth:`CellModel.hull_distance`
+_HULL_QUERY = (coal.DistanceRequest(), coal.DistanceResult())
+
 _GJK_GUESS = np.array([1.0, 0.0, 0.0])
 _GJK_HINT = np.zeros(2, dtype=np.int32)
 
@@ -472,6 +509,105 @@ def reset_gjk_guesses(requests, pairs=None) -> None:
 
 def _to_coal(M: pin.SE3) -> coal.Transform3s:
     return coal.Transform3s(M.rotation, M.translation)
+
+
+# --------------------------------------------------------------------------- batched kinematics
+
+#: rows composed at a time by :func:`_compose` (its temporaries stay in the cache)
+_FK_CHUNK = 8192
+#: the two columns a rotation about x, y or z mixes (the third is unchanged)
+_MIXED = ((1, 2), (2, 0), (0, 1))
+
+
+def _revolute_chain(m: pin.Model):
+    """Per joint 1 .. njoints-1 of ``m``: (parent, q index, axis index 0/1/2 or -1 for another
+    axis, axis skew matrices ``(K^T, (K^2)^T)`` or None, placement rotation transposed (3, 3) or
+    None for the identity, placement rotation (3, 3), placement translation (3,) [m], index of
+    its only nonzero coordinate or -1); None when a joint is not a one-coordinate revolute joint."""
+    out = []
+    for k in range(1, m.njoints):
+        j = m.joints[k]
+        name = j.shortname()
+        if j.nq != 1 or (name not in _AXES and name != "JointModelRevoluteUnaligned"):
+            return None
+        ax, skew = -1, None
+        if name in _AXES:
+            ax = _AXES[name].index(1.0)
+        else:
+            a = np.asarray(j.extract().axis, dtype=float)
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            skew = (np.ascontiguousarray(K.T), np.ascontiguousarray((K @ K).T))
+        J = m.jointPlacements[k]
+        JR = np.array(J.rotation)
+        t = np.array(J.translation)
+        nz = np.flatnonzero(t)
+        out.append((int(m.parents[k]), int(j.idx_q), ax, skew,
+                    None if np.array_equal(JR, np.eye(3)) else np.ascontiguousarray(JR.T), JR, t,
+                    int(nz[0]) if len(nz) == 1 else -1))
+    return out
+
+
+def _ancestors(m: pin.Model, joint: int) -> frozenset:
+    """``joint`` and the joints it hangs from (the world, 0, excluded)."""
+    out = set()
+    while joint > 0:
+        out.add(joint)
+        joint = m.parents[joint]
+    return frozenset(out)
+
+
+def _cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cos x, sin x)`` of angles ``x`` [rad] from ``t = tan(x / 2)``: ``((1 - t^2) / (1 + t^2),
+    2 t / (1 + t^2))``, within 2.3e-16 of ``np.cos`` / ``np.sin`` (numpy's float64 ``tan`` is
+    vectorised, its ``sin`` and ``cos`` are not: a third of the time). ``t`` stays finite for
+    every float ``x / 2`` (no float is an odd multiple of pi/2)."""
+    t = np.tan(0.5 * x)
+    t2 = t * t
+    r = 1.0 / (1.0 + t2)
+    return (1.0 - t2) * r, 2.0 * t * r
+
+
+def _compose(chain, QT: np.ndarray, keep: frozenset):
+    """World frames of the joints in ``keep`` (with their ancestors) for the columns of ``QT``
+    (nq, c) [rad], structure of arrays: ``R[k]`` (3, 3, c) (``R[k][r, col]`` one entry over the
+    rows), ``p[k]`` (3, c) [m]; index 0 (the world) and joints not kept are None.
+
+    ``R_k = R_parent M_k Rot(axis_k, q_k)``, ``p_k = p_parent + R_parent t_k`` (``M_k, t_k``: the
+    joint's placement); a rotation about x, y or z mixes two columns (``c A_i + s A_j``,
+    ``c A_j - s A_i``), another axis by Rodrigues, ``A + s A K + (1 - c) A K^2``. Float64 throughout."""
+    c = QT.shape[1]
+    cs, sn = _cos_sin(QT)
+    R = [None] * (len(chain) + 1)
+    p = [None] * (len(chain) + 1)
+    for k, (par, iq, ax, skew, JRt, JR, Jt, t1) in enumerate(chain, start=1):
+        if k not in keep:
+            continue
+        Rp = R[par]
+        if Rp is None:
+            A = np.empty((3, 3, c))
+            A[...] = JR[:, :, None]
+            pk = np.empty((3, c))
+            pk[...] = Jt[:, None]
+        else:
+            # A[r] = (R_parent M_k)[r] = M_k^T applied to row r's columns (a copy for M_k = I)
+            A = Rp.copy() if JRt is None else np.matmul(JRt, Rp)
+            pk = p[par] + (Jt[t1] * Rp[:, t1] if t1 >= 0 else np.matmul(Jt, Rp))
+        C, S = cs[iq], sn[iq]
+        if ax >= 0:
+            i, j = _MIXED[ax]
+            Ai, Aj = A[:, i], A[:, j]
+            Ai0 = Ai.copy()
+            tmp = S * Aj
+            Ai *= C
+            Ai += tmp  # c A_i + s A_j
+            np.multiply(S, Ai0, out=tmp)
+            Aj *= C
+            Aj -= tmp  # c A_j - s A_i
+        else:
+            Kt, K2t = skew
+            A = A + S * np.matmul(Kt, A) + (1.0 - C) * np.matmul(K2t, A)
+        R[k], p[k] = A, pk
+    return R, p
 
 
 def _interference(s: SurfaceSpec, c, a, r, h, cm: CellModel) -> float:

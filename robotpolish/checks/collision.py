@@ -74,8 +74,13 @@ def _advance(cm, Q, M, pairs, spacing: float):
         k, p = pop(heap)
         if k != placed:
             upd(m, d, gm, ddata, Q[k])
-            placed = k
-        dist = cm.hull_distance(hull[p], ddata) if p in hull else -math.inf
+            placed, work = k, None
+        if p in hull:
+            if work is None:  # the workpiece's placement, once per configuration
+                work = cm.hull_placement(ddata)
+            dist = cm.hull_distance(hull[p], ddata, work)
+        else:
+            dist = -math.inf
         if dist < _HULL_TRUST_M:
             reset_gjk_guesses(dreq, (p,))
             dist = dist_of(gm, ddata, p).min_distance

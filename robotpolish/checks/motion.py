@@ -19,8 +19,6 @@ Units: SI throughout: [m], [rad], [s].
 
 from __future__ import annotations
 
-import math
-
 import coal
 import numpy as np
 
@@ -104,27 +102,28 @@ def interval_motion_bounds(cm, q: np.ndarray, R: np.ndarray) -> np.ndarray:
       derivative. It is the tighter one where joints move together (the lever arms add up
       every joint's worst case).
     """
-    dq = np.abs(np.diff(q, axis=0))
-    G = dq @ R
+    return _interval_motion_bounds(cm, np.abs(np.diff(q, axis=0)), q, R).T
+
+
+def _interval_motion_bounds(cm, dq: np.ndarray, q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """:func:`interval_motion_bounds` transposed, (n_geometries, m-1) contiguous [m], from
+    ``dq = |diff(q)|`` (m-1, nq) [rad]."""
+    GT = np.ascontiguousarray((dq @ R).T)
     if len(dq) == 0:
-        return G
-    frames = cm.joint_frames(q)
-    if frames is None:
-        return G
-    Rs, ps = frames
+        return GT
+    steps = cm.joint_steps(q)
+    if steps is None:
+        return GT
+    d_origin, d_rot = steps
     s1 = dq.sum(axis=1)
-    chord = {}
+    s2 = s1 * s1
     for g, go in enumerate(cm.collision_model.geometryObjects):
         j = go.parentJoint
         if j == 0:
             continue
-        if j not in chord:
-            chord[j] = (np.linalg.norm(np.diff(ps[j], axis=0), axis=1),
-                        np.linalg.norm(np.diff(Rs[j], axis=0), axis=(1, 2)) / math.sqrt(2.0))  # |dR|_2
-        d_origin, d_rot = chord[j]
-        K = s1 * s1 * R[:, g].max()
-        G[:, g] = np.minimum(G[:, g], d_origin + _farthest_from_joint(go) * d_rot + 1.5 * K)
-    return G
+        K = s2 * R[:, g].max()
+        np.minimum(GT[g], d_origin[j] + _farthest_from_joint(go) * d_rot[j] + 1.5 * K, out=GT[g])
+    return GT
 
 
 def _farthest_from_joint(go) -> float:
@@ -169,18 +168,20 @@ def collision_inputs(cm, trajectory, tol: Tolerances):
     """Lever arms, collision configurations (:func:`collision_configurations`) and the cumulative
     motion bound of each pair over them, ``M`` (n_pairs, n_configurations) [m]."""
     R = lever_arms(cm)
-    G = interval_motion_bounds(cm, trajectory.q, R)
-    Q, T, src, bound, n_sub = collision_configurations(trajectory.q, trajectory.t, R, tol.collision_spacing_m, G)
+    q = trajectory.q
+    dq = np.abs(np.diff(q, axis=0))
+    GT = _interval_motion_bounds(cm, dq, q, R)  # (n_geometries, m-1)
+    Q, T, src, bound, n_sub = collision_configurations(q, trajectory.t, R, tol.collision_spacing_m, GT.T)
     # relative motion of each pair per sample interval: the lever-arm bound without the joints the
     # two bodies share, or the sum of the two bodies' own bounds (one of them 0 for a fixed body)
     W = pair_weights(cm, R)
-    dq = np.abs(np.diff(trajectory.q, axis=0))
     a = np.array([i for i, _ in cm.pairs], dtype=int)
     b = np.array([k for _, k in cm.pairs], dtype=int)
-    dM = np.minimum((W.T @ dq.T), (G[:, a] + G[:, b]).T)  # (n_pairs, m-1)
-    # within an interval split in n parts each part moves at most 1/n of the interval's bound
+    dM = W.T @ dq.T  # (n_pairs, m-1)
     M = np.empty((len(cm.pairs), len(Q)))  # (n_pairs, M), built row-major (no transposed copy)
     M[:, 0] = 0.0
-    np.cumsum(np.repeat(dM / n_sub, n_sub, axis=1), axis=1, out=M[:, 1:])
+    for p in range(len(cm.pairs)):  # pair by pair: row-sized temporaries
+        np.minimum(dM[p], GT[a[p]] + GT[b[p]], out=dM[p])
+        # within an interval split in n parts each part moves at most 1/n of the interval's bound
+        np.cumsum(np.repeat(dM[p] / n_sub, n_sub), out=M[p, 1:])
     return R, Q, T, src, bound, n_sub, M
-

@@ -263,11 +263,56 @@ def _hermite_pieces(t, q, qd, qdd, tq):
     return s, h, q[k], q[k + 1], qd[k] * h, qd[k + 1] * h, qdd[k] * h * h, qdd[k + 1] * h * h
 
 
+#: query times interpolated at a time by :func:`hermite5` (its temporaries stay in the cache)
+_HERMITE_CHUNK = 4096
+
+
 def hermite5(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tq: np.ndarray) -> np.ndarray:
     """Quintic Hermite interpolation of samples ``(t, q, qd, qdd)`` at times ``tq`` (clamped to
     ``[t[0], t[-1]]``): matches position, velocity and acceleration at every sample, so it is the
-    sampled trajectory's own motion to O(dt^6) where that is smooth."""
+    sampled trajectory's own motion to O(dt^6) where that is smooth. Long ``tq`` in chunks of
+    ``_HERMITE_CHUNK`` times, each interval's ends gathered at once (the same arithmetic per time
+    as term by term, so the same values)."""
+    t = np.asarray(t, float)
+    tq = np.asarray(tq, float)
+    q, qd, qdd = (np.asarray(x, float) for x in (q, qd, qdd))
+    if tq.ndim != 1 or q.ndim != 2 or len(t) < 2:
+        return _hermite5(t, q, qd, qdd, tq)
+    d = q.shape[1]
+    out = np.empty((len(tq), d))
+    if len(tq) == 0:
+        return out
+    # the intervals the times fall in, i0 .. i1: per interval p0, p1, v0 h, v1 h, a0 h^2, a1 h^2
+    # (scaled as _hermite_pieces scales them)
+    first, last = tq.min(), tq.max()
+    i0, i1 = np.clip(np.searchsorted(t, np.clip([first, last], t[0], t[-1]), side="right") - 1, 0, len(t) - 2)
+    if np.isnan(first) or len(tq) < 2 * (i1 - i0 + 1):  # few times per interval (or NaN): term by term
+        for a in range(0, len(tq), _HERMITE_CHUNK):
+            out[a: a + _HERMITE_CHUNK] = _hermite5(t, q, qd, qdd, tq[a: a + _HERMITE_CHUNK])
+        return out
+    h = (t[i0 + 1: i1 + 2] - t[i0: i1 + 1])[:, None]
+    lo, hi = slice(i0, i1 + 1), slice(i0 + 1, i1 + 2)
+    # joints along the rows, times along the columns: the products run over long rows
+    ends = np.concatenate([q[lo], q[hi], qd[lo] * h, qd[hi] * h, qdd[lo] * h * h, qdd[hi] * h * h], axis=1).T.copy()
+    h = h[:, 0]
+    for a in range(0, len(tq), _HERMITE_CHUNK):
+        tc = np.clip(tq[a: a + _HERMITE_CHUNK], t[0], t[-1])
+        k = np.clip(np.searchsorted(t, tc, side="right") - 1, 0, len(t) - 2) - i0
+        s = (tc - t[k + i0]) / h[k]
+        e = ends[:, k]
+        out[a: a + _HERMITE_CHUNK] = _quintic(s, *(e[i * d: (i + 1) * d] for i in range(6))).T
+    return out
+
+
+def _hermite5(t, q, qd, qdd, tq):
+    """:func:`hermite5` term by term."""
     s, h, p0, p1, v0, v1, a0, a1 = _hermite_pieces(t, q, qd, qdd, tq)
+    return _quintic(s, p0, p1, v0, v1, a0, a1)
+
+
+def _quintic(s, p0, p1, v0, v1, a0, a1):
+    """The quintic Hermite basis at normalised times ``s`` applied to the ends (velocities and
+    accelerations already scaled by the interval and its square)."""
     s2, s3 = s * s, s * s * s
     s4, s5 = s3 * s, s3 * s2
     h00 = 1 - 10 * s3 + 15 * s4 - 6 * s5

@@ -213,6 +213,50 @@ def _round_as_written(q_model: np.ndarray, robot: RobotDefinition, digits: int, 
     return ctl.from_controller(c)
 
 
+#: a point whose distance bound is this much [m] below the largest path deviation found is not searched
+_PRUNE_MARGIN_M = 1e-12
+
+
+def _segment_distances(tree, pr: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(n,) distance [m] from each point of ``pts`` (n, 3) to the polyline ``pr`` (m, 3), over the
+    segments of its ``NEAREST_VERTICES`` nearest vertices (``tree``: the k-d tree of ``pr``)."""
+    _, near = tree.query(pts, k=NEAREST_VERTICES)
+    near = near.reshape(len(pts), NEAREST_VERTICES)
+    best = np.full(len(pts), np.inf)
+    for k in range(NEAREST_VERTICES):
+        for o in (-1, 0):
+            a = np.clip(near[:, k] + o, 0, len(pr) - 2)
+            A_, B_ = pr[a], pr[a + 1]
+            ab = B_ - A_
+            s = np.clip(np.einsum("ij,ij->i", pts - A_, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0, 1)
+            best = np.minimum(best, np.linalg.norm(pts - (A_ + s[:, None] * ab), axis=1))
+    return best
+
+
+def _path_deviation(pp: np.ndarray, pr: np.ndarray, bound: np.ndarray, floor: float) -> float:
+    """``max(floor, largest path deviation of the points pp)`` [m]: their distances to the reference
+    polyline ``pr`` (:func:`_segment_distances`). ``bound`` (n,) [m] bounds each point's distance
+    from above (the distance to its same-instant reference vertex: the nearest vertex is no
+    farther, and its segments pass through it), so only the points whose bound exceeds the
+    largest distance found so far (less ``_PRUNE_MARGIN_M`` for rounding) are searched, the
+    largest bounds first: the maximum is the one over every point, from a few percent of them.
+    Points with an infinite (or NaN) bound are always searched."""
+    best, block, tree = floor, 512, None
+    cand = np.flatnonzero(~(bound <= best - _PRUNE_MARGIN_M))  # may exceed the largest distance so far
+    while len(cand):
+        if len(cand) > block:  # the block with the largest bounds first
+            top = np.argpartition(-bound[cand], block - 1)[:block]
+            now, rest = cand[top], np.delete(cand, top)
+        else:
+            now, rest = cand, cand[:0]
+        if tree is None:
+            tree = cKDTree(pr, balanced_tree=False, compact_nodes=False)  # quicker to build, same answers
+        best = max(best, float(_segment_distances(tree, pr, pp[now]).max()))
+        cand = rest[~(bound[rest] <= best - _PRUNE_MARGIN_M)]
+        block *= 4
+    return best
+
+
 def deviation(fmt: str, model: dict, planned: Trajectory, sent: Trajectory,
               path: Callable[[np.ndarray], np.ndarray], tcp_poses: Callable, robot: RobotDefinition,
               tolerance: float = TOLERANCE, notes: tuple[str, ...] = ()) -> ControllerPrediction:
@@ -244,17 +288,12 @@ def deviation(fmt: str, model: dict, planned: Trajectory, sent: Trajectory,
         # time deviation: the reference at the same instants
         j0 = int(round(PATH_WINDOW / DENSE_DT * sub))
         same = pr[j0: j0 + sub * len(tp): sub]
-        worst_time = max(worst_time, float(np.linalg.norm(pp[: len(same)] - same, axis=1).max()))
+        dist_same = np.linalg.norm(pp[: len(same)] - same, axis=1)
+        worst_time = max(worst_time, float(dist_same.max()))
         # path deviation: distance to the reference polyline, over the segments of its nearest vertices
-        _, near = cKDTree(pr).query(pp, k=NEAREST_VERTICES)
-        seg_best = np.full(len(tp), np.inf)
-        for off in [(k, o) for k in range(NEAREST_VERTICES) for o in (-1, 0)]:
-            a = np.clip(near[:, off[0]] + off[1], 0, len(pr) - 2)
-            A_, B_ = pr[a], pr[a + 1]
-            ab = B_ - A_
-            s = np.clip(np.einsum("ij,ij->i", pp - A_, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-30), 0, 1)
-            seg_best = np.minimum(seg_best, np.linalg.norm(pp - (A_ + s[:, None] * ab), axis=1))
-        worst_path = max(worst_path, float(seg_best.max()))
+        bound = np.full(len(tp), np.inf)  # the distance to the same-instant vertex bounds it
+        bound[: len(same)] = dist_same
+        worst_path = _path_deviation(pp, pr, bound, worst_path)
         count += len(tp)
         # amplitude along the mean tool axis, one loop's moving mean removed
         z = Pr[:, :3, 2].mean(axis=0)
