@@ -85,6 +85,11 @@ class Motion:
     vias: dict = field(default_factory=dict)
 
 
+def _solve_each(ik: CellIK, todo, dt: float, samples_per_loop: int) -> list:
+    """:func:`~robotpolish.ik.solve_pass` of each ``(k, pass, q_previous)`` of ``todo``."""
+    return [solve_pass(ik, p, dt=dt, samples_per_loop=samples_per_loop, q_previous=q) for _, p, q in todo]
+
+
 def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=None, executor=None,
                 ik_options: IKOptions | None = None) -> Motion:
     """Run toolpath -> IK -> timing for a cell.
@@ -112,13 +117,15 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
         t = time.perf_counter()
         if only is None or len(only) == len(tp.passes):
             jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
-        else:  # these passes again, each from the end of the one before it; the others as they were
+        else:  # these passes again, each from where the robot came from before; the others as they were
             passes = list(previous[1].passes)
+            todo = [(k, p, passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes) if p.index in only]
             dt = loop_time / tp.samples_per_loop
-            for k, p in enumerate(tp.passes):
-                if p.index in only:
-                    q_prev = passes[k - 1].q[-1] if k else ik.home
-                    passes[k] = solve_pass(ik, p, dt=dt, samples_per_loop=tp.samples_per_loop, q_previous=q_prev)
+            half = len(todo) // 2 if executor is not None and executor.workers > 1 and len(todo) > 1 else 0
+            call = executor.submit(_solve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
+            done = _solve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
+            for (k, _, _), pj in zip(todo[half:] + todo[:half], done):
+                passes[k] = pj
             jp = replace(previous[1], passes=tuple(passes))
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return tp, jp
