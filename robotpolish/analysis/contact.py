@@ -124,6 +124,41 @@ class _Lattice:
             ua, ub = (x, s) if self.along_x else (s, x)
         return (ua - self.a0) / self.h, (ub - self.b0) / self.h
 
+    def frame(self, a: np.ndarray, b: np.ndarray):
+        """Surface point, outward normal and unit tangents along ``a`` and ``b`` at grid parameters
+        ``(a, b)`` (n,) [m], world frame, whether or not the node is on the part: ``(P, N, ta, tb)``
+        (n, 3) each (as :func:`surface_grid` makes them)."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        if self.kind == "plane":
+            d = np.array([self.d[0], self.d[1], 0.0])
+            e = np.array([-self.d[1], self.d[0], 0.0])
+            P = a[:, None] * d + b[:, None] * e
+            N = np.broadcast_to([0.0, 0.0, 1.0], P.shape)
+            ta, tb = np.broadcast_to(d, P.shape), np.broadcast_to(e, P.shape)
+        else:
+            x, s = (a, b) if self.along_x else (b, a)
+            th = s / self.r
+            sn, cs = np.sin(th), np.cos(th)
+            zero = np.zeros_like(th)
+            P = np.stack([x, self.r * sn, self.r * cs], -1)
+            N = np.stack([zero, sn, cs], -1)
+            tx, ts = np.broadcast_to([1.0, 0.0, 0.0], P.shape), np.stack([zero, cs, -sn], -1)
+            ta, tb = (tx, ts) if self.along_x else (ts, tx)
+        return P @ self.Rw.T + self.tw, N @ self.Rw.T, ta @ self.Rw.T, tb @ self.Rw.T
+
+    def lines(self, major_b: bool, h: float):
+        """How the grid's lines of nodes along the minor axis (``a`` when ``major_b``) follow each
+        other, when they are straight: the node ``m`` lines further along the major axis is at
+        ``C(m) N + S(m) T`` from its line's node (``N`` the normal, ``T`` the major unit tangent of
+        that line): ``(C, S)`` as functions of ``m`` [m], or None (curved lines: a cylinder's arcs)."""
+        if self.kind == "plane":
+            return (lambda m: np.zeros(np.shape(m))), (lambda m: np.asarray(m, float) * h)
+        if major_b != self.along_x:
+            return None  # the lines along the minor axis are arcs
+        r = self.r
+        return (lambda m: -2.0 * r * np.sin(np.asarray(m, float) * h / (2 * r)) ** 2), \
+            (lambda m: r * np.sin(np.asarray(m, float) * h / r))
+
 
 def surface_grid(cell, spacing: float | None = None, bounds=None, surface=None) -> SurfaceGrid:
     """The polished surface of ``cell`` as a :class:`SurfaceGrid`.
@@ -435,11 +470,16 @@ def _accumulate(acc, ii, sid, zh, rho2h, dth, r, half, h, k, force, areap, tool_
 
 def _row_lines(grid: SurfaceGrid, minor_a: bool):
     """The grid as straight lines of equally spaced nodes along its minor axis (``a`` when ``minor_a``,
-    else ``b``), when it is one: every valid node ``(major M, minor N)`` is ``lines[M] + N step``.
-    A plane is such a grid both ways; a cylinder along its axis. Returns ``(lines (n_major, 3),
-    line_ok (n_major,) bool (the line has a valid node), step (3,))`` [m], or None."""
+    else ``b``), when it is one (a plane both ways, a cylinder along its axis: a grid with a
+    :class:`_Lattice` whose lines are straight): every node ``(major M, minor N)`` is
+    ``lines[M] + N step``, the valid nodes of each line are one run ``first[M] <= N <= last[M]``,
+    and the lines follow each other as :meth:`_Lattice.lines` says. Returns ``(first, last (n_major,)
+    int, line_ok (n_major,) bool (the line has a valid node), step (3,) [m], (C, S))``, or None."""
     v = grid.valid
-    if not v.any():
+    if not v.any() or grid.lattice is None:
+        return None
+    cs = grid.lattice.lines(minor_a, grid.spacing)
+    if cs is None:
         return None
     h = grid.spacing
     t = (grid.ta if minor_a else grid.tb)[v]
@@ -451,6 +491,9 @@ def _row_lines(grid: SurfaceGrid, minor_a: bool):
     n_major, n_minor = vm.shape
     line_ok = vm.any(axis=1)
     first = np.argmax(vm, axis=1)
+    last = n_minor - 1 - np.argmax(vm[:, ::-1], axis=1)
+    if np.any((vm.sum(axis=1) != last - first + 1)[line_ok]):
+        return None  # a line with a gap in its valid nodes
     lines = np.full((n_major, 3), np.nan)
     rows = np.flatnonzero(line_ok)
     lines[rows] = Pm[rows, first[rows]] - first[rows, None] * step
@@ -458,94 +501,266 @@ def _row_lines(grid: SurfaceGrid, minor_a: bool):
     err = np.abs(lines[I] + N[:, None] * step - Pm[I, N]).max()
     if not err <= 1e-12 * max(1.0, float(np.abs(Pm[vm]).max())):
         return None
-    return lines, line_ok, step
+    return first, last, line_ok, step, cs
 
 
-def _stencil_rows(rowgrid, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp, step_maj, step_min, validp,
-                  r, half, h, k, force, areap, tool_edges, acc, chunk) -> int:
-    """The stencil loop of :func:`contact_map` on a grid of straight node lines (:func:`_row_lines`: a
+def _dots(X, Y):
+    """Row-wise dot products of two (n, 3) arrays."""
+    return np.einsum("nk,nk->n", X, Y)
+
+
+def _weighted(delta, wt, hits, blocks, w_row, n: int) -> np.ndarray:
+    """``Σ δ w`` per node (``n`` nodes from the chunk's first) over the hits of :func:`_stencil_rows`'
+    dense blocks ``(first row, end row, offset, run length, rows)`` in ``delta``, ``w_row`` per row;
+    ``wt`` the scratch for the weights."""
+    for s, e, o, c, ng in blocks:
+        np.multiply(delta[o:o + c * ng].reshape(c, ng), w_row[s:e], out=wt[o:o + c * ng].reshape(c, ng))
+    return np.bincount(hits, wt[:len(hits)], n)
+
+
+def _stencil_rows(grid, rowgrid, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp, r, half, h, k, force,
+                  area, tool_edges, acc, chunk, along: bool = False) -> int:
+    """The stencil of :func:`contact_map` on a grid of straight node lines (:func:`_row_lines`: a
     plane, a cylinder along its axis): the same nodes, hits and weights as the general loop, without
-    visiting the nodes that cannot touch. Each stencil row lies on one line, so its node ``j`` is at
-    ``c + j step`` from the TCP: ``z`` is linear and ``ρ²`` quadratic in ``j``, and the nodes with
-    ``ρ < r`` and ``|z| < L/2 + h/2`` form one interval, from the roots. Only that interval (one node
-    wider each side) is evaluated, in double precision, and tested exactly as in the general loop.
-    Returns the number of samples whose footprint reaches the stencil's edge."""
-    lines, line_ok, step = rowgrid
-    n_major = len(lines)
-    linesp = np.zeros((n_major + 2 * pad, 3))
-    linesp[pad:pad + n_major] = np.nan_to_num(lines)
-    okp = np.zeros(n_major + 2 * pad, bool)
-    okp[pad:pad + n_major] = line_ok
+    visiting the nodes that cannot touch.
+
+    Each stencil row lies on one line, ``m`` lines from the anchor's along the major axis, so its
+    node ``j`` is at ``D + C(m) N + S(m) T + (shift + j) step`` from the TCP (``D``: the stencil's
+    corner node, ``N``, ``T`` the anchor line's normal and major tangent): ``z`` is linear and ``ρ²``
+    quadratic in ``j``, with coefficients that are small matrix products of per-sample dot products
+    and per-row constants. The nodes with ``ρ < r`` and ``|z| < L/2 + h/2``, on the stencil and on
+    the line's run of valid nodes, form one interval, from the roots (a node on a root to within
+    rounding may fall either way: its interference is 0 there). Per row then: the interference of
+    its hits (the rows of one run length in one dense block), the row sums (the force per sample,
+    the tool wear where the row stays in one tool-axis bin), the contact time as a difference along
+    the line (``acc``'s ``cdiff``/``ndiff``, summed along the minor axis afterwards); per hit, the
+    removal and the dwell by ``bincount`` (under a force, the removal is the force times the dwell).
+    ``area``: the nodes' one area [m²]. ``along``: the rows run along the tool axis (a plane's
+    unsheared stencil, taken the other way round: fewer, longer rows under line contact; the
+    roots from the stable quadratic formula, ``ρ²`` nearly constant along a row; the tool wear per
+    hit). Returns the number of samples whose footprint reaches the stencil's edge."""
+    first, last, line_ok, step, (Cf, Sf) = rowgrid
+    lat = grid.lattice
+    n_major = len(first)
+    n_minor = grid.shape[0] if use_b else grid.shape[1]
+    whole = bool(line_ok.all() and np.all(first == 0) and np.all(last == n_minor - 1))  # every node valid
+    big = 1 << 40
+    vlo = np.full(n_major + 2 * pad, big)
+    vhi = np.full(n_major + 2 * pad, -big)
+    vlo[pad:pad + n_major] = np.where(line_ok, first + pad, big)  # padded minor index of the valid run
+    vhi[pad:pad + n_major] = np.where(line_ok, last + pad, -big)
     amaj, amin = (ib, ia) if use_b else (ia, ib)
+    step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
+    removal, dwell, tool_wear, cdiff, ndiff, sums = acc
     M2, K2 = len(m_off), 2 * K + 1
     tt = float(step @ step)
     lim = half + h / 2
     r2 = r * r
+    nz = len(tool_wear)
+    e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
+    Cm, Sm = Cf(m_off), Sf(m_off)
+    G3 = np.stack([np.ones(M2), Cm, Sm], 1)  # (2M+1, 3): each row's offset in D, N, T
+    G6 = np.stack([np.ones(M2), Cm, Sm, Cm * Cm, Sm * Sm, Cm * Sm], 1)
+    mf = m_off.astype(float)[:, None]
+    tcol = [np.arange(c, dtype=float)[:, None] for c in range(K2 + 1)]  # node t of a run (dense blocks (t, row))
+    tstep = [(np.arange(c) * step_min).astype(np.intp)[:, None] for c in range(K2 + 1)]
+    delta = zb = np.empty(0)
+    ii, wt = np.empty(0, np.intp), np.empty(0)  # a chunk's hits (reused: no fresh pages per chunk)
+    # each line's node at minor index 0, its normal and major tangent
+    if use_b:
+        L0, N0, _, T0 = lat.frame(np.full(n_major, grid.a[0]), grid.b)
+    else:
+        L0, N0, T0, _ = lat.frame(grid.a, np.full(n_major, grid.b[0]))
     truncated = 0
     for c0 in range(0, len(grp), chunk):
         g = grp[c0:c0 + chunk]
+        n = len(g)
         Vg = V[g]
-        shift = np.rint(slope[c0:c0 + chunk, None] * m_off[None, :]).astype(np.int64)
-        j0 = amin[g, None] + shift - K  # minor index of each stencil row's first node (n, 2M+1)
-        lm = amaj[g, None] + pad + m_off[None, :]  # padded line of each row
-        row = linesp[lm] + j0[:, :, None] * step - P[g][:, None, :]  # first node - TCP (n, 2M+1, 3)
-        beta = Vg @ step  # dz per node along the row (n,)
-        Z0 = np.einsum("nmk,nk->nm", row, Vg)
-        Q0 = np.einsum("nmk,nmk->nm", row, row) - Z0 * Z0
-        Q1 = 2.0 * (row @ step) - 2.0 * Z0 * beta[:, None]
-        Q2 = np.broadcast_to((tt - beta * beta)[:, None], Q0.shape)  # > 0: the row is not along the axis
-        qc = Q0 - r2
-        disc = Q1 * Q1 - 4.0 * Q2 * qc
-        flat = Q2 <= 1e-9 * tt  # a row along the axis (not met on a plane or a cylinder): every node
-        near = okp[lm] & ((disc > -1e-9 * (Q1 * Q1 + 4.0 * Q2 * r2)) | flat)
+        line = amaj[g]
+        N, T = N0[line], T0[line]
+        D = L0[line] + (amin[g] - K)[:, None] * step - P[g]  # the stencil's corner node (row m = 0, j = 0) - TCP
+        beta = Vg @ step  # dz per node along the rows (n,)
+        q2s = np.maximum(tt - beta * beta, 0.0)  # >= tt / 2 unless ``along``
+
+        # rows (2M+1, n): z and ρ² of their first node, half the linear coefficient of ρ² in j
+        J = np.rint(mf * slope[c0:c0 + chunk])  # each row's shift along the minor axis
+        Z0 = G3 @ np.stack([_dots(D, Vg), _dots(N, Vg), _dots(T, Vg)])
+        Z0 += J * beta
+        Q1 = G3 @ np.stack([D @ step, N @ step, T @ step])  # row . step at no shift
+        Q0 = G6 @ np.stack([_dots(D, D), 2 * _dots(D, N), 2 * _dots(D, T), _dots(N, N), _dots(T, T), 2 * _dots(N, T)])
+        Q0 += J * (J * tt + 2.0 * Q1)  # |row|²
+        Q1 += J * tt
+        Q1 -= Z0 * beta
+        Q0 -= Z0 * Z0
+        P1 = Q1 * Q1
+        disc = P1 - q2s * (Q0 - r2)
+        P1 *= 1e-9
+        P1 += q2s * (1e-9 * r2)
+        P1 += disc
+        near = P1 > 0  # the row line meets the tool's cylinder (to rounding)
+        if along:  # or runs inside it, parallel to the axis
+            near |= Q0 < r2
         sel = np.flatnonzero(near)
         if not len(sel):
             continue
+        mi, sn = np.divmod(sel, n)  # the row's offset and sample in the chunk
+        q0, q1, z0, q2 = Q0.ravel()[sel], Q1.ravel()[sel], Z0.ravel()[sel], q2s[sn]
         sq = np.sqrt(np.maximum(disc.ravel()[sel], 0.0))
-        q1, q2, z0 = Q1.ravel()[sel], Q2.ravel()[sel], Z0.ravel()[sel]
-        fl = flat.ravel()[sel]
+        # the roots of ρ² = r² (q2 j² + 2 q1 j + q0 - r²), stable also where q2 is ~0 (rows along the axis)
+        qc = q0 - r2
+        tq = -(q1 + np.copysign(sq, q1))
         with np.errstate(divide="ignore", invalid="ignore"):
-            lo = np.where(fl, -np.inf, (-q1 - sq) / (2.0 * q2))
-            hi = np.where(fl, np.inf, (-q1 + sq) / (2.0 * q2))
-        bs = np.repeat(beta, M2)[sel]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            za, zb = (-lim - z0) / bs, (lim - z0) / bs
-        zlo = np.where(bs > 0, za, np.where(bs < 0, zb, np.where(np.abs(z0) < lim, -np.inf, np.inf)))
-        zhi = np.where(bs > 0, zb, np.where(bs < 0, za, np.where(np.abs(z0) < lim, np.inf, -np.inf)))
-        # the nodes inside both intervals, widened by 1e-7 of a node against the roots' rounding
-        # (each is then tested exactly, as in the general loop)
-        klo = np.clip(np.ceil(np.maximum(lo, zlo) - 1e-7), 0, K2).astype(np.int64)
-        khi = np.clip(np.floor(np.minimum(hi, zhi) + 1e-7), -1, K2 - 1).astype(np.int64)
-        cnt = np.maximum(khi - klo + 1, 0)
-        tot = int(cnt.sum())
-        if not tot:
+            k1, k2 = tq * (1.0 / q2s)[sn], qc / tq
+        lo, hi = np.fmin(k1, k2), np.fmax(k1, k2)
+        flat = np.flatnonzero(tq == 0)  # q1 = 0 and no root: ρ² constant along the row, or touching it
+        if len(flat):
+            inside = (q2[flat] == 0) & (qc[flat] < 0)
+            lo[flat], hi[flat] = np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
+        # and |z0 + bs j| < lim: with zs = sign(bs) z0, (-lim - zs) / |bs| < j < (lim - zs) / |bs|
+        sg = np.where(beta < 0, -1.0, 1.0)
+        zs = z0 * sg[sn]
+        iab = (1.0 / np.maximum(np.abs(beta), 1e-300))[sn]
+        lo = np.maximum(lo, (-lim - zs) * iab)
+        hi = np.minimum(hi, (lim - zs) * iab)
+        bs = beta[sn]
+        lms = amaj[g][sn] + (pad + m_off[mi])  # padded line
+        jp = amin[g][sn] + (J.ravel()[sel].astype(np.int64) + (pad - K))  # padded minor index of node j = 0
+        ka = np.ceil(np.clip(lo, 0.0, K2)).astype(np.int64)
+        kb = np.floor(np.clip(hi, -1.0, K2 - 1)).astype(np.int64)
+        am, an = amaj[g], amin[g]
+        reach = int(np.ceil(np.max(np.abs(slope[c0:c0 + chunk])) * M2 / 2)) + K + 1  # of a stencil's minor index
+        if not (whole and am.min() - M2 // 2 >= 0 and am.max() + M2 // 2 < n_major and an.min() - reach >= 0
+                and an.max() + reach < n_minor):  # a stencil off the valid nodes: each line's valid run
+            np.maximum(ka, np.minimum(vlo[lms] - jp, K2), out=ka)
+            np.minimum(kb, vhi[lms] - jp, out=kb)
+        cnt = np.maximum(kb - ka + 1, 0)  # the run of hits ka..kb (rows without: 0)
+        on = cnt > 0
+        trunc = np.zeros(n, bool)
+        trunc[sn[on & ((mi == 0) | (mi == M2 - 1) | (ka == 0) | (kb == K2 - 1))]] = True
+        truncated += int(np.count_nonzero(trunc))
+        dts = dt[g]
+        # z of the runs' ends (z is linear along a row): the footprint's axial extent, the end faces
+        kaf = ka.astype(float)
+        zka, zkb = z0 + bs * kaf, z0 + bs * kb
+        zmin, zmax = np.full(n, np.inf), np.full(n, -np.inf)
+        np.minimum.at(zmin, sn, np.where(on, np.minimum(zka, zkb), np.inf))
+        np.maximum.at(zmax, sn, np.where(on, np.maximum(zka, zkb), -np.inf))
+        got = np.isfinite(zmin)
+        sums[2] += float(np.sum(0.5 * (zmax[got] - zmin[got]) * dts[got]))
+        base = lms * step_maj + (jp + ka) * step_min  # flat padded node of each run's first hit
+        # contact time: + dt at each run's first node, - dt past its last, along the minor axis
+        ends = np.concatenate([base, base + cnt * step_min])
+        lo_c = int(base.min())
+        ends -= lo_c
+        n_c = int(ends.max()) + 1
+        cdiff[lo_c:lo_c + n_c] += np.bincount(ends, np.concatenate([dts[sn], -dts[sn]]), n_c)
+        ndiff[lo_c:lo_c + n_c] += np.bincount(ends[:len(base)], None, n_c) - np.bincount(ends[len(base):], None, n_c)
+        # ρ² along each run from its first hit: c0 + t (c1 + t q2)
+        cc1 = 2.0 * (q1 + q2 * kaf)
+        cc0 = q0 + kaf * (2.0 * q1 + q2 * kaf)
+        end = np.maximum(np.abs(zka), np.abs(zkb)) > half - 0.5 * h  # the tool's end faces cut the run
+        key = (cnt + (K2 + 1) * end).astype(np.int16)
+        if not along:  # the tool-axis bin of each row's hits, or nz where they span two bins
+            ba = np.clip(np.floor((zka - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
+            bb = np.clip(np.floor((zkb - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
+            wbin = np.where(ba == bb, ba, nz)
+        order = np.argsort(key, kind="stable")
+        key, cnt, base, cc0, cc1, q2 = key[order], cnt[order], base[order], cc0[order], \
+            cc1[order], q2[order]
+        nh = int(cnt.sum())
+        if not nh:
             continue
-        kk = np.repeat(klo - np.cumsum(cnt) + cnt, cnt) + np.arange(tot)  # node of each candidate in its row
-        kf = kk.astype(float)
-        z = np.repeat(z0, cnt) + np.repeat(bs, cnt) * kf  # a row's values for each of its candidates
-        rho2 = np.repeat(Q0.ravel()[sel], cnt) + kf * (np.repeat(q1, cnt) + kf * np.repeat(q2, cnt))
-        base = lm.ravel()[sel] * step_maj + (j0.ravel()[sel] + pad) * step_min
-        ii = np.repeat(base, cnt) + kk * step_min
-        hit = (rho2 < r2) & (np.abs(z) < lim)
-        hit &= validp[ii]
-        f = np.flatnonzero(hit)
-        mi = sel % M2
-        redge = np.repeat((mi == 0) | (mi == M2 - 1), cnt)[f] | (kk[f] == 0) | (kk[f] == K2 - 1)
-        sn = np.repeat(sel // M2, cnt)[f]
-        truncated += len(np.unique(sn[redge]))
-        _accumulate(acc, ii[f], g[sn], z[f], rho2[f], dt[g][sn], r, half, h, k, force, areap, tool_edges)
+        # nodes of a run within one grid step of z (the end faces' ramp): |z| changes by |beta| per node
+        n_end = int(np.ceil(h / max(float(np.min(np.abs(beta))), 1e-300))) + 1 if along else 0
+        if nh > len(delta):
+            delta, ii, wt = np.empty(int(1.25 * nh)), np.empty(int(1.25 * nh), np.intp), np.empty(int(1.25 * nh))
+            zb = np.empty(int(1.25 * nh), np.intp) if along else None
+        rs = np.zeros(len(order))
+        off = np.zeros(len(order), np.int64)  # where each row's first hit is, and its stride (the block's rows)
+        stride = np.ones(len(order), np.int64)
+        blocks = []
+        o = 0
+        bounds = np.concatenate([[0], np.flatnonzero(key[1:] != key[:-1]) + 1, [len(key)]])
+        for s, e in zip(bounds[:-1], bounds[1:]):  # rows of one run length (and end face or not)
+            c, ng = int(cnt[s]), int(e - s)
+            if not c:
+                continue
+            blk = delta[o:o + c * ng].reshape(c, ng)
+            np.multiply(tcol[c], q2[s:e], out=blk)
+            blk += cc1[s:e]
+            blk *= tcol[c]
+            blk += cc0[s:e]
+            np.maximum(blk, 0.0, out=blk)
+            np.sqrt(blk, out=blk)
+            np.subtract(r, blk, out=blk)  # radial interference δ
+            if along:  # the tool-wear bin of each hit: z / bin width is linear along the row
+                rows = order[s:e]
+                zf = wt[o:o + c * ng].reshape(c, ng)  # (scratch until the weights)
+                np.multiply(tcol[c], bs[rows] * (1.0 / bw), out=zf)
+                zf += (zka[rows] - e0) * (1.0 / bw)
+                np.floor(zf, out=zf)
+                np.clip(zf, 0, nz - 1, out=zf)
+                zb[o:o + c * ng].reshape(c, ng)[...] = zf
+            if key[s] > K2:  # the end faces: a node is shared by a linear ramp over one grid step
+                rows = order[s:e]
+                # along the axis only the first and last few nodes of a run can be within h / 2 of an end
+                parts = ((0, c),) if not along or 2 * n_end >= c else ((0, n_end), (c - n_end, c))
+                for t0, t1 in parts:
+                    ze = np.abs(zka[rows] + bs[rows] * tcol[c][t0:t1])
+                    blk[t0:t1] *= np.clip((half - ze) / h + 0.5, 0.0, 1.0)
+            np.add(tstep[c], base[s:e], out=ii[o:o + c * ng].reshape(c, ng))
+            np.add.reduce(blk, axis=0, out=rs[s:e])
+            off[s:e] = o + np.arange(ng)
+            stride[s:e] = ng
+            blocks.append((s, e, o, c, ng))
+            o += c * ng
+        sn = sn[order]
+        S = np.bincount(sn, rs, n) * area  # ∫ δ dA per sample [m³]
+        touched = S > 0
+        inv = 1.0 / np.where(touched, S, 1.0)
+        scale = force * inv if force is not None else np.full(n, float(k))  # pressure per interference
+        c1, c2 = (dts * scale)[sn], (dts * inv)[sn]  # p dt and p / F dt per interference, per row
+        hits = ii[:nh]
+        lo_i = int(base.min())
+        hits -= lo_i
+        n_i = int(hits.max()) + 1
+        dw = _weighted(delta, wt, hits, blocks, c2, n_i)
+        dwell[lo_i:lo_i + n_i] += dw
+        # under a force the removal is F x the dwell
+        removal[lo_i:lo_i + n_i] += force * dw if force is not None else _weighted(delta, wt, hits, blocks, c1, n_i)
+        if along:  # tool wear per hit: wt holds δ p dt / (F dt or k dt) of the last weighting
+            tool_wear += np.bincount(zb[:nh], wt[:nh], nz) * (area * (force if force is not None else 1.0))
+            sums[0] += float(np.sum((S * scale * dts)[touched]))
+            sums[1] += float(np.sum(dts[touched]))
+            continue
+        # tool wear per tool-axis bin: whole rows where both ends are in one bin, else per hit
+        wbin = wbin[order]
+        tool_wear += np.bincount(wbin, rs * c1 * area, nz + 1)[:nz]
+        two = np.flatnonzero((wbin == nz) & (cnt > 0))
+        if len(two):
+            c_ = cnt[two]
+            t_ = np.arange(int(c_.sum())) - np.repeat(np.cumsum(c_) - c_, c_)  # node of each of their hits
+            at = np.repeat(off[two], c_) + t_ * np.repeat(stride[two], c_)
+            zt = np.repeat(zka[order[two]], c_) + np.repeat(bs[order[two]], c_) * t_
+            zbin = np.clip(np.floor((zt - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
+            tool_wear += np.bincount(zbin, delta[at] * np.repeat(c1[two] * area, c_), nz)
+        # force x time and contact time
+        sums[0] += float(np.sum((S * scale * dts)[touched]))
+        sums[1] += float(np.sum(dts[touched]))
     return truncated
 
 
 def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel = ContactModel(),
                 steady: np.ndarray | None = None, R: float | None = None, margin: float = MARGIN,
-                chunk: int = 4096) -> ContactMap:
+                chunk: int = 2048) -> ContactMap:
     """Integrate the elastic-foundation contact over the polishing samples of ``motion``.
 
     For each sample the nearest grid node to the TCP (the contact centre) anchors a stencil of
     nodes: along the tool axis up to ``L/2``, across it up to the contact half-width at
     ``depth_cap * d0`` (sheared with the axis direction, so no node is counted twice). Vectorised
-    over samples in chunks of ``chunk``.
+    over samples in chunks of ``chunk``: on a grid of straight node lines (a plane, a cylinder along
+    its axis) the stencil is taken row by row, each row's hits an interval (:func:`_stencil_rows`);
+    elsewhere node by node.
 
     Args:
         tool: :class:`~robotpolish.cell.ToolSpec` (radius, length, penetration, surface speed).
@@ -586,15 +801,9 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
         if len(grp):
             cmaj = (cb if use_b else ca)[grp]
             groups.append((use_b, grp, int(np.ceil(L / 2 * np.max(np.abs(cmaj)) / h)) + 1))
-    # padded grid, coordinates per component; off-surface nodes far away (no interference)
+    # padded grid; off-surface nodes far away (no interference)
     pad = max((g[2] for g in groups), default=0) + K + 2
     nap, nbp = na + 2 * pad, nb + 2 * pad
-    comp = []
-    for c in range(3):
-        x = np.full((nap, nbp), 1e6)
-        x[pad:pad + na, pad:pad + nb] = np.where(grid.valid, grid.points[..., c], 1e6)
-        comp.append(x.ravel())
-    X, Y, Z = comp
     areap = np.zeros((nap, nbp))
     areap[pad:pad + na, pad:pad + nb] = grid.area
     areap = areap.ravel()
@@ -607,22 +816,43 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     ctime = np.zeros(nap * nbp)
     fdt, cdt, ext = [0.0], [0.0], [0.0]
     half = L / 2
-    validp = np.zeros((nap, nbp), bool)
-    validp[pad:pad + na, pad:pad + nb] = grid.valid
-    validp = validp.ravel()
     acc = (removal, dwell, ctime, tool_wear, fdt, cdt, ext)
+    comp = None
     for use_b, grp, M in groups:
         cmaj = (cb if use_b else ca)[grp]
         slope = (ca if use_b else cb)[grp] / np.where(cmaj == 0, 1.0, cmaj)
         m_off = np.arange(-M, M + 1)
         k_off = np.arange(-K, K + 1)
         step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
-        rowgrid = _row_lines(grid, minor_a=use_b)
+        rowgrid = _row_lines(grid, minor_a=use_b) if np.isscalar(areap) else None
+        # a plane's stencil unsheared (every row's shift 0) and longer along the tool axis than across:
+        # its rows taken along the axis instead (the same nodes; fewer rows under line contact)
+        along = rowgrid is not None and grid.lattice.kind == "plane" and M > K \
+            and float(np.max(np.abs(slope))) * M < 0.5 - 1e-9
+        if along:
+            rowgrid = _row_lines(grid, minor_a=not use_b)
+            along = rowgrid is not None
         if rowgrid is not None:
-            truncated += _stencil_rows(rowgrid, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp,
-                                       step_maj, step_min, validp, r, half, h, k, force, areap, tool_edges, acc,
-                                       chunk)
+            cdiff, ndiff, sums = np.zeros(nap * nbp), np.zeros(nap * nbp, np.int64), np.zeros(3)
+            rows_b = use_b != along  # the grid direction the rows are numbered along
+            truncated += _stencil_rows(grid, rowgrid, rows_b, grp, np.zeros(len(grp)) if along else slope,
+                                       np.arange(-K, K + 1) if along else m_off, M if along else K, P, V, dt, ia,
+                                       ib, pad, nbp, r, half, h, k, force, areap, tool_edges,
+                                       (removal, dwell, tool_wear, cdiff, ndiff, sums), chunk, along)
+            axis = 0 if rows_b else 1  # the rows' axis: the contact time's differences run along it
+            on = np.cumsum(ndiff.reshape(nap, nbp), axis=axis) > 0.5
+            ctime += np.where(on, np.cumsum(cdiff.reshape(nap, nbp), axis=axis), 0.0).ravel()
+            fdt[0] += sums[0]
+            cdt[0] += sums[1]
+            ext[0] += sums[2]
             continue
+        if comp is None:  # coordinates per component of the padded grid
+            comp = []
+            for c in range(3):
+                x = np.full((nap, nbp), 1e6)
+                x[pad:pad + na, pad:pad + nb] = np.where(grid.valid, grid.points[..., c], 1e6)
+                comp.append(x.ravel())
+        X, Y, Z = comp
         for c0 in range(0, len(grp), chunk):
             g = grp[c0:c0 + chunk]
             base = (ia[g] + pad) * nbp + (ib[g] + pad)

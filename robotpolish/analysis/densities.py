@@ -317,17 +317,29 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
     fine_p = np.linspace(0, a, CDF_BINS + 1)
     per_ideal = _reference_periodic(kind, R, a, 0.0, per_edges)
     Fp_ideal = np.concatenate([[0], np.cumsum(_reference_periodic(kind, R, a, 0.0, fine_p) * np.diff(fine_p))])
-    Fp = np.zeros(len(fine_p))
-    for index in np.unique(coords.pass_index):  # realized U1 mod a over the steady ranges, fine bins
+    # realized U1 mod a over the steady ranges, fine bins: each pass's segments cut to its range and
+    # folded onto one feed from the range's start (one histogram for all passes, a few feeds wide)
+    f0, f1, fw = [], [], []
+    for index in np.unique(coords.pass_index):
         x_lo, x_hi = steady_range(R, a, loops[int(index)])
         if x_hi - x_lo < a - 1e-12:
             continue
         m_ = coords.pass_index[i] == index
-        nper = round((x_hi - x_lo) / a)
-        ed = x_lo + np.arange(nper * CDF_BINS + 1) * (a / CDF_BINS)
-        hh = _segment_histogram(coords.U1[i][m_], coords.U1[j][m_], dtseg[m_], ed).reshape(-1, CDF_BINS).sum(0)
-        shift = int(round((x_lo / a - np.floor(x_lo / a + 1e-9)) * CDF_BINS)) % CDF_BINS
-        Fp[1:] += np.roll(hh, shift)
+        x0, x1, w = coords.U1[i][m_], coords.U1[j][m_], dtseg[m_]
+        top = x_lo + round((x_hi - x_lo) / a) * a
+        c0, c1 = np.clip(x0, x_lo, top), np.clip(x1, x_lo, top)
+        span = np.abs(x1 - x0)
+        point = span < 1e-15 * np.maximum(1.0, np.maximum(np.abs(x0), np.abs(x1)))
+        share = np.where(point, (x0 >= x_lo) & (x0 <= top), np.abs(c1 - c0) / np.where(point, 1.0, span))
+        shift = x_lo + a * np.floor((np.minimum(c0, c1) - x_lo) / a)
+        ok = share > 0
+        f0.append((c0 - shift)[ok]), f1.append((c1 - shift)[ok]), fw.append((w * share)[ok])
+    Fp = np.zeros(len(fine_p))
+    if f0:
+        f0, f1, fw = np.concatenate(f0), np.concatenate(f1), np.concatenate(fw)
+        nper = int(np.ceil(max(float(np.max(np.maximum(f0, f1), initial=0.0)), 1e-300) / a - 1e-12))
+        ed = np.arange(max(nper, 1) * CDF_BINS + 1) * (a / CDF_BINS)
+        Fp[1:] = _segment_histogram(f0, f1, fw, ed).reshape(-1, CDF_BINS).sum(0)
     Fp = np.cumsum(Fp)
     Fp = Fp / Fp[-1] if Fp[-1] > 0 else Fp * np.nan
     wear_cv_ = cv(wear[inner])

@@ -189,35 +189,41 @@ def pattern_coordinates(motion: ToolMotion, geometries) -> PatternCoordinates:
 
     ``s`` solves ``(TCP - Q(s)) . w(s) = 0``, with ``Q = C + (r - d0) n`` the nominal centre line and
     ``w = v x n`` the carrier direction in the tangent plane (the sample lies in the plane spanned
-    by the tool axis and the normal at ``s``): a KD-tree on the tabulated centre line (0.05 mm)
-    gives the start, Newton steps along the tangent refine it. Then ``U2 = (TCP - Q(s)) . v(s)``.
+    by the tool axis and the normal at ``s``): a KD-tree on the centre line tabulated at 0.05 mm
+    (every eighth entry: 0.4 mm) gives the start, Newton steps along the tangent refine it (until
+    they move ``s`` by less than 1e-13 m, at most 8). Then ``U2 = (TCP - Q(s)) . v(s)``.
     """
     geoms = {g.index: g for g in geometries}
     pol = np.flatnonzero(motion.polishing)
     k = len(pol)
     s_out, U1, U2, dn, ax = (np.zeros(k) for _ in range(5))
-    for index in np.unique(motion.pass_index[pol]):
+    pidx = motion.pass_index[pol]
+    for index in np.unique(pidx):
         if index not in geoms:
             raise ValueError(f"the motion has samples on pass {index}, the cell has passes "
                              f"{', '.join(str(i) for i in sorted(geoms))}")
         g = geoms[index]
-        sel = np.flatnonzero(motion.pass_index[pol] == index)
+        sel = np.flatnonzero(pidx == index)
         P = motion.positions[pol[sel]]
         st, Q, v, nrm, w = _carrier_table(g)
-        _, j = cKDTree(Q).query(P)
-        s = st[j]
+        coarse = np.arange(0, len(st), 8)
+        _, j = cKDTree(Q[coarse], balanced_tree=False, compact_nodes=False).query(P)
+        s = st[coarse[j]]
         dQ = np.diff(Q, axis=0) / (st[1] - st[0])
-        for _ in range(6):
-            q, i = _interp_rows(s, st, Q)
-            ww, _ = _interp_rows(s, st, w)
-            f = np.sum((P - q) * ww, axis=1)
-            s = np.clip(s + f / np.sum(dQ[i] * ww, axis=1), st[0], st[-1])
-        q, _ = _interp_rows(s, st, Q)
-        vv, _ = _interp_rows(s, st, v)
-        nn, _ = _interp_rows(s, st, nrm)
+        Qw = np.concatenate([Q, w], axis=1)  # one table, one interpolation per step
+        for _ in range(8):
+            qw, i = _interp_rows(s, st, Qw)
+            ww = qw[:, 3:]
+            f = np.einsum("nk,nk->n", P - qw[:, :3], ww)
+            step = f / np.einsum("nk,nk->n", dQ[i], ww)
+            s = np.clip(s + step, st[0], st[-1])
+            if not np.max(np.abs(step), initial=0.0) > 1e-13:
+                break
+        qvn, _ = _interp_rows(s, st, np.concatenate([Q, v, nrm], axis=1))
+        q, vv, nn = qvn[:, :3], qvn[:, 3:6], qvn[:, 6:]
         d = P - q
         s_out[sel], U1[sel] = s, (s - g.s0) * g.a / g.pitch
-        U2[sel], dn[sel] = np.sum(d * vv, axis=1), np.sum(d * nn, axis=1)
+        U2[sel], dn[sel] = np.einsum("nk,nk->n", d, vv), np.einsum("nk,nk->n", d, nn)
         vv /= np.linalg.norm(vv, axis=1, keepdims=True)
-        ax[sel] = np.arccos(np.clip(np.sum(motion.axes[pol[sel]] * vv, axis=1), -1, 1))
-    return PatternCoordinates(pol, motion.pass_index[pol], motion.t[pol], s_out, U1, U2, dn, ax)
+        ax[sel] = np.arccos(np.clip(np.einsum("nk,nk->n", motion.axes[pol[sel]], vv), -1, 1))
+    return PatternCoordinates(pol, pidx, motion.t[pol], s_out, U1, U2, dn, ax)

@@ -1,0 +1,223 @@
+"""The contact map's row kernel against a brute-force contact accumulation (slow, obviously correct),
+and the pattern coordinates and the periodic covering CDF against direct computations.
+
+The reference below is DESIGN §5 written out sample by sample over every valid node of the grid (no
+stencil, no nearest node, no row intervals): the radial interference ``δ = r - ρ`` with the end
+faces' ramp over one grid step, the pressure ``k δ`` or ``F δ / ∫ δ dA``, and its time integrals —
+removal, dwell ``∫ δ / ∫δdA dt``, contact time, tool wear per tool-axis bin. On a plane (line
+contact; carrier along x, along y, and diagonal, whose grid has partly valid lines) and on a cylinder
+along its axis (a patch), with the robot's kind of errors in the motion, under position and force
+control, :func:`contact_map` must take the row kernel (:func:`_stencil_rows`) and give the same
+fields within 1e-9 of each field's maximum, the same contact time and mean force within 1e-9
+relative. (The kernel itself agrees with the old per-hit loop to ~3e-13 of the field maxima and its
+metrics to 1e-9 relative on the plate, knee and 100k-pose cylinder and plate benchmark cells.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CELLS
+
+import robotpolish.analysis.contact as contact
+from robotpolish.analysis import (
+    ContactModel,
+    ToolMotion,
+    contact_map,
+    kinematic_densities,
+    pattern_coordinates,
+    steady_range,
+    surface_grid,
+)
+from robotpolish.analysis.densities import (
+    CDF_BINS,
+    _reference_periodic,
+    _segment_histogram,
+    _segments,
+    _windows,
+)
+from robotpolish.analysis.motion import _carrier_table, _interp_rows
+from robotpolish.cell import load_cell
+from robotpolish.toolpath import build_toolpath
+
+RTOL = 1e-9
+
+
+def _cell(tmp_path, part: str, direction, process: dict | None = None):
+    """A small plate (``plate``; ``narrow``: 48 mm across, narrower than the tool's reach) or cylinder
+    cell, two passes."""
+    cell = yaml.safe_load((CELLS / "plate.yaml").read_text())
+    cell["pattern"].update({"type": "spade", "samples_per_loop": 24})
+    cell["process"]["loop_time"] = 1.0
+    cell["process"].update(process or {})
+    if part in ("plate", "narrow"):
+        cell["carrier"].update({"step_over": 8, "passes": 2, "direction": direction})
+        if part == "narrow":  # the tool overhangs the plate: footprints cut by its edges
+            cell["workpiece"]["surface"]["size"] = [120, 48]
+            cell["carrier"]["margin"] = 2
+    else:
+        cell["workpiece"] = {"pose": {"xyz": [700, 0, 50], "rpy": [0, 0, 20]},
+                             "surface": {"type": "cylinder", "radius": 150, "length": 80, "angle": 30}}
+        cell["carrier"] = {"type": "raster", "direction": direction, "step_over": 12, "passes": 2, "margin": 5}
+        cell["obstacles"] = []
+    path = tmp_path / f"{part}.yaml"
+    path.write_text(yaml.safe_dump(cell, sort_keys=False))
+    return load_cell(path)
+
+
+def _perturbed(motion: ToolMotion, seed: int = 0) -> ToolMotion:
+    """The TCP off by up to 0.05 mm and the axis by up to 0.3°, as a robot delivers it."""
+    rng = np.random.default_rng(seed)
+    P = motion.positions + rng.uniform(-5e-5, 5e-5, motion.positions.shape)
+    V = motion.axes + rng.uniform(-5e-3, 5e-3, motion.axes.shape)
+    return replace(motion, positions=P, axes=V / np.linalg.norm(V, axis=1, keepdims=True))
+
+
+def _brute_force(motion, grid, tool, model):
+    """Every polishing sample against every valid node: (removal, dwell, contact time, tool wear,
+    ∫ F dt, contact time [s])."""
+    r, L, d0, h = tool.radius, tool.length, tool.penetration, grid.spacing
+    k = model.stiffness if model.stiffness is not None else 1.0 / d0
+    nodes = np.flatnonzero(grid.valid.ravel())
+    X, area = grid.points.reshape(-1, 3)[nodes], grid.area.ravel()[nodes]
+    nz = max(8, round(L / (2 * h)))
+    edges = np.linspace(-L / 2, L / 2, nz + 1)
+    removal, dwell, ctime = (np.zeros(len(nodes)) for _ in range(3))
+    wear = np.zeros(nz)
+    force_time = contact_time = 0.0
+    for s in np.flatnonzero(motion.polishing):  # one sample at a time
+        P, V, dt = motion.positions[s], motion.axes[s], motion.dt[s]
+        d = X - P
+        z = d @ V
+        rho = np.sqrt(np.maximum(np.sum(d * d, axis=1) - z * z, 0.0))
+        touch = (rho < r) & (np.abs(z) < L / 2 + h / 2)
+        delta = np.where(touch, (r - rho) * np.clip((L / 2 - np.abs(z)) / h + 0.5, 0.0, 1.0), 0.0)
+        S = np.sum(delta * area)
+        if S <= 0:
+            continue
+        p = model.force * delta / S if model.force is not None else k * delta
+        removal += p * dt
+        dwell += delta / S * dt
+        ctime += np.where(delta > 0, dt, 0.0)
+        b = np.clip(np.floor((z - edges[0]) / (edges[1] - edges[0])), 0, nz - 1).astype(int)
+        wear += np.bincount(b[touch], (p * area * dt)[touch], nz)
+        force_time += np.sum(p * area) * dt
+        contact_time += dt
+    if model.preston is not None:
+        removal *= model.preston * tool.surface_speed
+    out = []
+    for f in (removal, dwell, ctime):
+        m = np.zeros(grid.valid.size)
+        m[nodes] = f
+        out.append(m.reshape(grid.shape))
+    return (*out, wear / np.diff(edges), force_time, contact_time)
+
+
+@pytest.mark.parametrize("part,direction,process", [
+    ("plate", "x", None), ("plate", "y", {"force": 20, "preston": 1e-7}), ("narrow", "x", None),
+    ("narrow", [1, 1, 0], {"force": 20}), ("exact", "x", None),
+    ("cylinder", "x", None), ("cylinder", "x", {"force": 20})])
+def test_row_kernel_equals_the_brute_force_accumulation(tmp_path, monkeypatch, part, direction, process):
+    cell = _cell(tmp_path, "plate" if part == "exact" else part, direction, process)
+    grid = surface_grid(cell)
+    model = ContactModel.from_cell(cell)
+    motion = ToolMotion.from_toolpath(build_toolpath(cell))
+    if part != "exact":  # exact: the ideal motion, the tool axis exactly along the grid's b
+        motion = _perturbed(motion)
+    rows = []
+    kernel = contact._stencil_rows
+    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[3])) or kernel(*a, **k))
+    cm = contact_map(motion, grid, cell.tool, model)
+    assert sum(rows) == int(motion.polishing.sum())  # every sample through the row kernel
+    assert cm.metrics["truncated_share"] == 0  # the stencil holds every footprint: the same nodes
+    removal, dwell, ctime, wear, force_time, contact_time = _brute_force(motion, grid, cell.tool, model)
+    assert contact_time > 0 and removal.max() > 0 and np.count_nonzero(ctime) > 100
+    for name, ref in (("removal", removal), ("dwell", dwell), ("contact_time", ctime), ("tool_wear", wear)):
+        got = getattr(cm, name)
+        assert np.abs(got - ref).max() <= RTOL * np.abs(ref).max(), name
+    assert np.array_equal(cm.contact_time > 0, ctime > 0)  # the same footprints, node for node
+    assert cm.metrics["contact_time_s"] == pytest.approx(contact_time, rel=RTOL)
+    assert cm.metrics["normal_force_mean_n"] == pytest.approx(force_time / contact_time, rel=RTOL) \
+        if model.pressure_known else "normal_force_mean_n" not in cm.metrics
+    if model.force is not None:
+        assert cm.metrics["normal_force_mean_n"] == pytest.approx(model.force, rel=1e-12)
+
+
+def test_the_brute_force_reference_sees_a_wrong_kernel(tmp_path, monkeypatch):
+    """The comparison above fails for a kernel that is off by one grid step along the carrier: the
+    tolerance is a real bound."""
+    cell = _cell(tmp_path, "plate", "x")
+    grid = surface_grid(cell)
+    model = ContactModel.from_cell(cell)
+    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
+    moved = replace(motion, positions=motion.positions + grid.ta[0, 0] * grid.spacing)
+    cm = contact_map(moved, grid, cell.tool, model)
+    removal = _brute_force(motion, grid, cell.tool, model)[0]
+    assert np.abs(cm.removal - removal).max() > 100 * RTOL * removal.max()
+
+
+def test_lattice_frame_is_the_grid(tmp_path):
+    """:meth:`_Lattice.frame` (the row kernel's node positions, normals and tangents) gives the grid's
+    own points, normals and tangents at its valid nodes."""
+    for part in ("plate", "cylinder"):
+        grid = surface_grid(_cell(tmp_path, part, "x"))
+        A, B = np.meshgrid(grid.a, grid.b, indexing="ij")
+        P, N, ta, tb = grid.lattice.frame(A.ravel(), B.ravel())
+        v = grid.valid.ravel()
+        for got, ref in ((P, grid.points), (N, grid.normals), (ta, grid.ta), (tb, grid.tb)):
+            assert np.abs(got[v] - ref.reshape(-1, 3)[v]).max() < 1e-15
+
+
+# ------------------------------------------------------------------ the rest of the analysis
+
+
+def test_pattern_coordinates_equal_a_fully_iterated_projection(tmp_path):
+    """``s`` of :func:`pattern_coordinates` (coarse KD-tree start, Newton until converged) against
+    twenty Newton steps from the nearest entry of the full 0.05 mm table, on a perturbed motion
+    along a curved carrier (round the cylinder: one Newton step is not enough)."""
+    cell = _cell(tmp_path, "cylinder", "y")
+    tp = build_toolpath(cell)
+    motion = _perturbed(ToolMotion.from_toolpath(tp), seed=3)
+    co = pattern_coordinates(motion, tp.geometries)
+    for g in tp.geometries:
+        sel = co.pass_index == g.index
+        P = motion.positions[co.sample[sel]]
+        st, Q, v, nrm, w = _carrier_table(g)
+        s = st[np.argmin(((P[:, None, :] - Q[None, ::4, :]) ** 2).sum(-1), axis=1) * 4]
+        dQ = np.diff(Q, axis=0) / (st[1] - st[0])
+        for _ in range(20):
+            q, i = _interp_rows(s, st, Q)
+            ww, _ = _interp_rows(s, st, w)
+            s = np.clip(s + np.sum((P - q) * ww, 1) / np.sum(dQ[i] * ww, 1), st[0], st[-1])
+        assert np.abs(co.s[sel] - s).max() < 1e-12  # [m]
+        q, _ = _interp_rows(s, st, Q)
+        vv, _ = _interp_rows(s, st, v)
+        assert np.abs(co.U2[sel] - np.sum((P - q) * vv, 1)).max() < 1e-12
+
+
+def test_periodic_coverage_cdf_equals_the_unfolded_histogram(tmp_path):
+    """``coverage_ks`` folds each pass's segments onto one feed before one fine histogram; against
+    the per-pass histogram over the whole steady range, then summed feed by feed."""
+    cell = _cell(tmp_path, "plate", "x")
+    tp = build_toolpath(cell)
+    motion = _perturbed(ToolMotion.from_toolpath(tp), seed=4)
+    co = pattern_coordinates(motion, tp.geometries)
+    kin = kinematic_densities(co, tp.geometries, cell.process.loop_time)
+    R, a = cell.pattern.R, cell.pattern.a
+    i, j = _segments(co, _windows(co, cell.process.loop_time)[0])
+    Fp = np.zeros(CDF_BINS + 1)
+    for g in tp.geometries:
+        lo, hi = steady_range(R, a, g.loops)
+        m = co.pass_index[i] == g.index
+        edges = lo + np.arange(round((hi - lo) / a) * CDF_BINS + 1) * (a / CDF_BINS)
+        Fp[1:] += _segment_histogram(co.U1[i][m], co.U1[j][m], co.t[j][m] - co.t[i][m], edges).reshape(
+            -1, CDF_BINS).sum(0)
+    Fp = np.cumsum(Fp) / np.sum(Fp)
+    fine = np.linspace(0, a, CDF_BINS + 1)
+    ideal = np.concatenate([[0], np.cumsum(_reference_periodic("spade", R, a, 0.0, fine) * np.diff(fine))])
+    ks = np.max(np.abs(Fp - ideal))
+    assert ks > 1e-4  # a real distance, not the identity
+    assert kin.metrics["coverage_ks"] == pytest.approx(ks, rel=1e-9)
