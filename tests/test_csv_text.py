@@ -37,3 +37,22 @@ def test_fixed_columns_text_edges():
     assert fixed_columns_text(np.array([-0.0, -0.7, 2.9]), [None]) == "0\n0\n2\n"
     big = np.array([[1e300, -2.5], [1.0, 2 ** 53 + 2.0]])  # beyond exact integers: Python's own text
     assert fixed_columns_text(big, [3, None]) == _reference(big, [3, None])
+
+
+@pytest.mark.parametrize("row_format", [
+    '    {"positions": [%.9f, %.9f], "velocities": [%.9f, %.9f], "time_from_start": {"sec": %d, "nanosec": %d}},\n',
+    "  servoj([%.6f, %.6f, %.6f], t=%.4f, lookahead_time=0.1, gain=300)\n",
+    "    SPTP XP%d\n    TIME_BLOCK PART = %.6f\n",
+    "%4d:J P[%d] %dmsec CNT100    ;\n",  # a width: Python's own formatting
+    "100%% at %f and %.0f;\n",
+])
+def test_format_rows_matches_python_formatting(row_format):
+    """Every exporter's rows: the drawn characters equal Python's ``%`` for the same format."""
+    k = row_format.replace("%%", "").count("%")
+    rng = np.random.default_rng(11)
+    cols = rng.normal(0, 50, (5000, k))
+    cols[: len(SPECIAL), 0] = SPECIAL
+    cols[:, -1] = np.abs(np.round(cols[:, -1] * 1e3))  # integer-valued last column (%d in some formats)
+    cols = np.where(np.isfinite(cols), cols, 1.0) if "%d" in row_format else cols
+    assert format_rows(row_format, cols) == (row_format * len(cols)) % tuple(cols.ravel().tolist())
+    assert format_rows(row_format, cols[:0]) == ""

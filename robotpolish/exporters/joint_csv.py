@@ -24,87 +24,11 @@ import numpy as np
 
 from ..robots import RobotDefinition
 from ..trajectory import Trajectory
-from ._common import ProgramInfo, format_rows, write_all
+from ._common import _EXACT_LIMIT, ProgramInfo, _fields, format_rows, write_all
 
 LANGUAGE = None  # any robot
 DIGITS_RAD = 9  # 1e-9 rad = 6e-8 deg
 DIGITS_T = 6  # 1 us
-#: a table with a value this large (in magnitude) is formatted by Python (:func:`format_rows`): its
-#: text could run to hundreds of digits; below it, :func:`fixed_columns_text` formats each value by
-#: integer arithmetic where ``|value| * 10^digits`` is an exact float64 integer (below ~2e15) away
-#: from a rounding tie, and by Python otherwise
-_EXACT_LIMIT = 2.0 ** 52
-_POW10 = 10 ** np.arange(19, dtype=np.int64)
-#: the four ASCII digits of 0 ... 9999
-_DIGITS4 = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode("ascii"), np.uint32)
-
-
-def _digits(v: np.ndarray, count: int) -> np.ndarray:
-    """(count, N) ASCII digits of the integers ``v`` (N,) >= 0 (below 10^16), leading zeros, the last
-    ``count`` digits, one row per digit position: four at a time from a table, indexed by the
-    remainders of divisions by scalars (which numpy does without a division instruction)."""
-    groups = -(-count // 4)
-    words = np.empty((groups, len(v)), np.uint32)
-    for g in range(min(groups, 4)):
-        q = v // 10000
-        words[groups - 1 - g] = np.take(_DIGITS4, v - q * 10000)
-        v = q
-    words[: max(groups - 4, 0)] = _DIGITS4[0]
-    rows = words.view(np.uint8).reshape(groups, len(v), 4).transpose(0, 2, 1).reshape(4 * groups, len(v))
-    return rows[4 * groups - count:]
-
-
-def _fields(x: np.ndarray, digits: int | None, separator: int) -> tuple[np.ndarray, np.ndarray]:
-    """The values ``x`` (N,) formatted alike, each followed by the character ``separator``:
-    ``(chars, keep)`` (w, N) uint8 and bool, one row per character position, the fields
-    right-aligned and ``keep`` True on their characters. Each field equals Python's
-    ``"%.<digits>f" % value`` (``"%d" % value`` for ``digits`` None).
-
-    Integer arithmetic on ``round(|x| * 10^digits)``; where the float product is within its rounding
-    error of a half (the exact decimal rounding could go either way) and where ``x`` is not finite,
-    the value is formatted by Python instead. Every operation runs along all N values at once.
-    """
-    d = 0 if digits is None else int(digits)
-    frac = d + 1 if d else 0  # point and fraction
-    finite = np.isfinite(x)
-    xf = np.where(finite, x, 0.0)
-    if digits is None:  # %d truncates towards zero; no sign on a zero
-        y = np.abs(np.trunc(xf))
-        neg = np.trunc(xf) < 0
-        exact = finite
-    else:
-        y = np.abs(xf) * float(10 ** d)  # 10^d exact for d <= 22
-        neg = np.signbit(x) & ~np.isnan(x)
-        # |y - the exact product| <= half a unit in the last place <= 2^-53 y
-        exact = finite & (np.abs(y - np.floor(y) - 0.5) > 2.3e-16 * y)
-    a = np.rint(np.where(exact, y, 0.0)).astype(np.int64)
-    ip = a // 10 ** d
-    nd = np.ones(ip.shape, np.int64)  # integer digits
-    for p in _POW10[1: int(np.searchsorted(_POW10, ip.max(), side="right"))]:
-        nd += ip >= p
-    other = np.flatnonzero(~exact)
-    texts = [("%d" if digits is None else f"%.{d}f") % v for v in x[other].tolist()]
-    w = max([1 + int(nd.max()) + frac, *(len(t) for t in texts)])  # sign, integer digits, fraction
-    w_int = w - 1 - frac
-    chars = np.empty((w + 1, len(x)), np.uint8)
-    chars[0] = 48
-    chars[1: 1 + w_int] = _digits(ip, w_int)
-    if d:
-        chars[1 + w_int] = 46  # "."
-        chars[2 + w_int: w] = _digits(a - ip * 10 ** d, d)
-    chars[w] = separator
-    start = w - (neg + nd + frac)
-    i = np.flatnonzero(neg & exact)
-    chars[start[i], i] = 45  # "-"
-    if texts:
-        chars[:w, other] = np.frombuffer("".join(t.rjust(w) for t in texts).encode("ascii"), np.uint8).reshape(-1, w).T
-        start[other] = w - np.array([len(t) for t in texts])
-    keep = np.ones((w + 1, len(x)), bool)
-    first = int(start.max())  # every field has its characters from there on
-    np.greater_equal(np.arange(first)[:, None], start[None, :], out=keep[:first])
-    return chars, keep
-
-
 def fixed_columns_text(columns: np.ndarray, digits) -> str:
     """The rows of ``columns`` (n, k) as CSV text: fields joined by ``,``, each row ended by a newline,
     column j formatted as ``"%.<digits[j]>f"`` (``"%d"`` where ``digits[j]`` is None).
