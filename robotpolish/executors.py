@@ -186,17 +186,22 @@ def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = No
     values = dict(done or {})
     pending = {n: t for n, t in tasks.items() if n not in values}
     running: dict[str, Call] = {}
+
+    def start_ready():
+        for n in [n for n, t in pending.items() if all(d in values for d in t.needs)]:
+            t = pending.pop(n)
+            running[n] = executor.submit(t.fn, *[values[d] for d in t.needs])
+
     try:
-        while pending or running:
-            for n in [n for n, t in pending.items() if all(d in values for d in t.needs)]:
-                t = pending.pop(n)
-                running[n] = executor.submit(t.fn, *[values[d] for d in t.needs])
-            if not running:
-                raise ValueError(f"tasks {sorted(pending)} need values nothing makes")
+        start_ready()
+        while running:
             n = wait_any(running)
             values[n] = running.pop(n).result()
+            start_ready()  # what waited for this value starts before on_done does its own work
             if on_done is not None:
                 on_done(n, values[n])
+        if pending:
+            raise ValueError(f"tasks {sorted(pending)} need values nothing makes")
     except BaseException:
         for c in running.values():
             c.cancel()

@@ -187,6 +187,15 @@ def _views(motion: Motion) -> tuple[list[Figure], str, str]:
     return figs, toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
 
 
+def _drawn(motion: Motion, ideal) -> tuple:
+    """The analysis (with ``ideal`` beside it) and its figures, in one process:
+    ``((analysis, figures), seconds of each)``."""
+    a, t_a = _timed(_analyse, motion, False)
+    a = with_ideal(a, ideal)
+    figs, t_f = _timed(analysis_figures, a)
+    return (a, figs), {"analysis": t_a, "analysis_figures": t_f}
+
+
 def _view_page(motion: Motion, verification: Verification) -> str:
     return view_html(motion.cell_model, motion.trajectory, motion.toolpath,
                      markers=_markers(motion, verification), title=f"robotpolish: {motion.cell.name}")
@@ -214,9 +223,10 @@ class Plan:
         stage_seconds: wall time per stage [s], growing as stages run.
     """
 
-    def __init__(self, motion: Motion, executor=None):
+    def __init__(self, motion: Motion, executor=None, ideal=None):
         self.motion = motion
         self.executor = executor if executor is not None else SerialExecutor()
+        self._ideal = ideal  # a call of (the ideal motion's contact map, seconds), started with the plan
         self.stage_seconds = motion.stage_seconds
         self._figures: dict[str, list[Figure]] = {}
         self._t0 = time.perf_counter() - sum(motion.stage_seconds.values())
@@ -245,8 +255,12 @@ class Plan:
     @cached_property
     def analysis(self) -> Analysis:
         """Wear, covering and removal of what the robot delivers (:mod:`robotpolish.analysis`)."""
-        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion)
-        return a
+        if self._ideal is None:
+            a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion)
+            return a
+        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion, False)
+        ideal, self.stage_seconds[_FILE_TASKS["ideal"]] = self._ideal.result()
+        return with_ideal(a, ideal)
 
     @cached_property
     def programs(self) -> dict[str, ProgramCheck]:
@@ -439,6 +453,9 @@ class Plan:
                      if k in self.__dict__}
             if "analysis" in known:
                 known["ideal"] = (self.analysis.ideal, None)
+            elif self._ideal is not None:  # computed beside the IK: long done
+                known["ideal"] = self._ideal.result()
+                secs[_FILE_TASKS["ideal"]] = known["ideal"][1]
             # the ideal motion's contact map depends on the cell alone: beside the realized one
             tasks = {
                 "verification": Task(lambda: _timed(_verify, m)),
@@ -450,8 +467,13 @@ class Plan:
                 "views": Task(lambda: _timed(_views, m)),
                 "view": Task(lambda v: _timed(_view_page, m, v[0]), ("verification",)),
             }
+            if "ideal" in known and "analysis" not in known:  # the analysis and its figures in one child
+                ideal = known["ideal"][0]
+                for k in ("analysis", "analysis_figures"):
+                    del tasks[k]
+                tasks["drawn"] = Task(lambda: _drawn(m, ideal))
             written: list[Path] = []
-            parts: dict = {}
+            parts: dict = {k: known[k][0] for k in ("ideal",) if k in known and "analysis" not in known}
             n_done = [0]
 
             def done(name, value):
@@ -466,6 +488,9 @@ class Plan:
                     parts[name] = value
                     if len(parts) == 2:  # the realized analysis with the ideal's figures beside it
                         self.__dict__["analysis"] = with_ideal(parts["analysis"], parts["ideal"])
+                elif name == "drawn":
+                    self.__dict__["analysis"], self._figures["analysis"] = value
+                    secs.update(seconds)
                 elif name == "views":
                     self._figures["joints"], tp_text, joints_text = value
                     (tmp / "toolpath.csv").write_text(tp_text)
@@ -618,18 +643,29 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         over = {k: v for k, v in (("pattern.type", pattern), ("process.loop_time", loop_time)) if v is not None}
         cell = load_cell(cell_or_path, over)
     t = time.perf_counter()
+    ideal = None
     try:
         if cell_model is None:
             cell_model = build_cell_model(cell)
         check_formats(cell, cell_model.robot)
         check_work(cell, cell_model.robot, work_limits)
         t_model = time.perf_counter() - t
+        if executor is not None and executor.workers > 1:
+            # the paper's ideal motion depends on the cell alone: its contact map on the second core
+            # while this one builds the toolpath and its half of the IK
+            ideal = executor.submit(_timed, ideal_contact_map, cell)
         motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
         motion = _search_before_failing(motion, progress, executor)
     except CellError as exc:  # name the file and line where a stage named only the key
+        if ideal is not None:
+            ideal.cancel()
         raise cell.locate(exc) from None
+    except BaseException:
+        if ideal is not None:
+            ideal.cancel()
+        raise
     motion.stage_seconds["model"] = t_model
-    return Plan(motion, executor)
+    return Plan(motion, executor, ideal)
 
 
 @dataclass(frozen=True)

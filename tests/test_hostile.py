@@ -188,7 +188,8 @@ def test_sigterm_mid_plan_leaves_nothing_and_no_child(tmp_path):
     """SIGTERM a few seconds into a plan: exit 143, no output folder, no temporary folder, no
     child process left."""
     out = tmp_path / "out"
-    cell = write_cell(tmp_path, {"carrier.step_over": 2, "pattern.type": "trochoid"})
+    # ~300k poses: a plan of 10 s or more, so that 4 s is in the middle of it
+    cell = write_cell(tmp_path, {"carrier.step_over": 2, "pattern.type": "trochoid", "pattern.samples_per_loop": 192})
     env = {**os.environ, "CI": "true"}
     p = subprocess.Popen([sys.executable, "-m", "robotpolish", "plan", str(cell), "-o", str(out)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
