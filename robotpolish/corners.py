@@ -8,7 +8,8 @@ is read from the exact per-interval rate of the joint spline (:func:`corner_loop
 acceleration of a parabolic blend scales as ``1/(δ T²)``, so that loop time scales as
 ``1/sqrt(δ)``, which gives each corner's ``δ``; the passes whose corners changed are solved again
 and corrected the same way (the first correction also sharpens corners with room to spare) until
-every corner holds. Corners that hold sharp stay sharp.
+every corner holds (a corner whose widening gives nothing back is left as it is). Corners that
+hold sharp get the blend of one sample (``1/samples_per_loop``), which the sampled joints make anyway.
 
 The blend is parabolic: constant acceleration along the tool axis, the shortest reversal (the
 least dwell at the stroke end) that a given peak acceleration allows; sized per corner to what
@@ -90,7 +91,8 @@ class CornerRounding:
             probes (the first guess, the corrections).
         halfwidth_min_loops, radius_min_m: the smallest corner's blend half-width [loops] and
             rounding radius [m] (automatic mode).
-        sharp_share: the share of corners left sharp (automatic mode).
+        sharp_share: the share of corners that hold the rate sharp (automatic mode: they get
+            the blend of one sample, ``1/samples_per_loop``).
     """
 
     mode: str
@@ -274,21 +276,31 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
         loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
         return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
 
+    # a corner that holds sharp still gets the blend of one sample: the sampled joints round it that
+    # much anyway, and the toolpath between samples is then the curve they follow
+    # (not at the pass's first and last sample, where the approach and the retract meet it)
+    d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
+               for i, q in quarters.items()}
     with np.errstate(divide="ignore"):
-        d = {i: np.where(t > T, width_for(t_aim / t), 0.0) for i, t in t_sharp.items()}
+        d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
     tp, jp = solve(widths_of(d))
     rate = rate_of(jp)
     rounds = [len(geoms)]
+    t_prev = {}
+    frozen = {i: np.zeros(len(t), bool) for i, t in t_sharp.items()}
     for _ in range(max_rounds):
         t_now = corner_times(jp)
         changed = set()
         for i, t in t_now.items():
-            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER)
+            if i in t_prev:  # a corner whose last widening gave nothing back is left as it is
+                frozen[i] |= (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
+            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & ~frozen[i]
             if np.any(fail):
                 # (a corrected corner aims lower still: one more solve should do)
                 want = width_for(ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
                 d[i] = np.where(fail, np.minimum(np.maximum(want, d[i] * 1.1), MAX_CORNER), d[i])
                 changed.add(i)
+        t_prev = t_now
         log.debug("corner rounding: %d corners over the loop time (worst %.4f s)",
                  sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
         if not changed:
@@ -302,4 +314,5 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
     log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp one",
              corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
     return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
-                                  corner_radius(R, d_min), float(np.mean(at == 0)))
+                                  corner_radius(R, d_min), float(np.mean(np.concatenate(
+                                      [t_sharp[i] <= T for i in sorted(t_sharp)]))))

@@ -178,7 +178,7 @@ def pass_geometries(cell: Cell, corner=None) -> list[PassGeometry]:
     pat, tool = cell.pattern, cell.tool
     if corner is None:
         corner = corner_halfwidth(pat.corner_radius or 0.0, pat.R)
-    per_pass = np.ndim(corner) > 0 or isinstance(corner, (list, tuple))
+    per_pass = isinstance(corner, (list, tuple)) or np.ndim(corner) > 0
     surface = make_surface(cell.workpiece.surface, cell.length_scale)
     k = pat.pitch / pat.a  # carrier length per unit of U1
     margin_along = 0.0 if cell.carrier.type == "raster" else cell.carrier.margin

@@ -222,3 +222,12 @@ def test_every_advice_line_improves_its_figure_on_every_example_cell(name):
         assert (after < before) if a.better == "lower" else (after > before), (a.text, before, after)
         if a.figure == "removal_along_cv":  # the covering advice converges: within the limit at once
             assert after < COVERING_CV_LIMIT < before
+
+
+def test_per_pass_corner_widths_of_any_lengths():
+    """Passes of different lengths (a sphere, a mesh) take per-corner arrays of their own lengths."""
+    cell = load_cell(CELLS / "plate.yaml")
+    n = len(pass_geometries(cell))
+    widths = [np.zeros(5 + 7 * k) for k in range(n)]
+    a, b = build_toolpath(cell, corner=widths), build_toolpath(cell, corner=0.0)
+    assert all(np.array_equal(p.positions, q.positions) for p, q in zip(a.passes, b.passes))
