@@ -1,7 +1,7 @@
 """Benchmark: `robotpolish plan` on curved parts of the kind users run, and how each stage grows.
 
 Generates cells for a UR10 with the plate cell's right-angle spindle — a Ø300 mm convex cylinder
-(11 Spade passes), a sphere cap and the knee condyle mesh scaled up 2x, beside the flat plate —
+(11 Spade passes), a sphere cap and the knee condyle mesh scaled up 2x (loop time 2 s), beside the flat plate —
 at about 25k, 50k, 100k and 200k tool poses (the samples per loop set the pose count, so the path
 is the same), plans each in a child process exactly as a user does (`robotpolish plan CELL -o OUT`,
 every check and every output) and prints, per cell: seconds and µs per pose per stage, the
@@ -10,7 +10,7 @@ of each stage's time against the pose count (the slope of log t over log n; 1 is
 
     python benchmarks/bench_curved.py                          # every part at 25k .. 200k poses
     python benchmarks/bench_curved.py --parts cylinder --poses 100000
-    python benchmarks/bench_curved.py --reference              # also a plain Pinocchio DLS IK loop
+    python benchmarks/bench_curved.py --reference              # also a plain Pinocchio DLS IK + TOPP-RA loop
 
 The machine this runs on may be shared: compare figures from one run, not across runs.
 """
@@ -83,6 +83,9 @@ def make_cell(folder: Path, part: str, poses: int) -> Path:
         cell["workpiece"] = {"pose": {"xyz": [650, 0, 150]}, "surface": {"type": "mesh", "file": str(stl)}}
         cell["carrier"] = {**knee["carrier"], "step_over": 10, "passes": 8}
         cell["obstacles"] = []
+        # at 1 s no rounding lets the UR10 hold the rate on the scaled knee (sharp corners need 4.6 s, the
+        # widest blend 1.65 s): TOPP-RA would slow hundreds of windows; 2 s is a loop time it holds
+        cell["process"]["loop_time"] = 2.0
     else:
         raise ValueError(part)
     cell["name"] = f"bench-{part}"
@@ -122,7 +125,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--parts", nargs="+", choices=PART_NAMES, default=list(PART_NAMES))
     ap.add_argument("--poses", nargs="+", type=int, default=[25_000, 50_000, 100_000, 200_000])
-    ap.add_argument("--reference", action="store_true", help="also time a plain Pinocchio DLS IK loop per part")
+    ap.add_argument("--reference", action="store_true",
+                    help="also time a plain Pinocchio DLS IK + TOPP-RA loop per part")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="robotpolish-bench-curved-"))
     print(f"{'cell':<22} {'poses':>8} {'ok':>3} {'e2e s':>7} {'us/pose':>8} {'MB':>6}  "
@@ -150,6 +154,7 @@ def main(argv=None) -> int:
 
             from robotpolish.cell import load_cell
             from robotpolish.model import build_cell_model
+            from robotpolish.timing import JointLimits
             from robotpolish.toolpath import build_toolpath
 
             cell = load_cell(make_cell(work, part, args.poses[-1]))
@@ -159,8 +164,9 @@ def main(argv=None) -> int:
                             usecols=range(1, 7))
             pi = np.loadtxt(work / f"out-{part}-{args.poses[-1]}" / "joints.csv", delimiter=",", skiprows=1,
                             usecols=7)
-            secs, it, pe, ae = dls_reference(cm, tp, q0[np.argmax(pi >= 0)])
-            print(f"  reference: Pinocchio DLS IK alone {secs:.2f} s ({1e6 * secs / tp.n_poses:.1f} us/pose, "
+            lim = JointLimits.from_robot(cm.robot, cell.limits.velocity_scale, cell.limits.acceleration_scale)
+            secs, it, pe, ae = dls_reference(cm, tp, q0[np.argmax(pi >= 0)], limits=(lim.velocity, lim.acceleration))
+            print(f"  reference: Pinocchio DLS IK + TOPP-RA {secs:.2f} s ({1e6 * secs / tp.n_poses:.1f} us/pose, "
                   f"max error {pe * 1e3:.4f} mm / {math.degrees(ae):.4f} deg): {secs / rows[-1]['wall']:.2f} x the "
                   "whole plan")
     return 0

@@ -45,9 +45,16 @@ def make_cell(folder: Path, poses: int) -> Path:
     return path
 
 
-def dls_reference(cm, toolpath, q0, tol=1e-5, max_iter=20, damping=1e-4):
-    """Plain Pinocchio damped least squares on the 5-DOF task, warm-started waypoint to waypoint."""
+def dls_reference(cm, toolpath, q0, tol=1e-5, max_iter=20, damping=1e-4, limits=None, sample_time=0.008):
+    """Plain Pinocchio damped least squares on the 5-DOF task, warm-started waypoint to waypoint;
+    with ``limits`` (velocity, acceleration (6,) arrays [rad/s, rad/s²]) also TOPP-RA on each pass's
+    joint path (toppra's defaults) sampled at ``sample_time`` [s], as a hand-written loop would.
+
+    Returns (seconds, iterations per pose, max position error [m], max axis error [rad])."""
     import pinocchio as pin
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
 
     model, data, f = cm.model, cm.data, cm.tcp_frame
     q = np.array(q0, float)
@@ -58,7 +65,8 @@ def dls_reference(cm, toolpath, q0, tol=1e-5, max_iter=20, damping=1e-4):
     k = 0
     t0 = time.perf_counter()
     for p in toolpath.passes:
-        for target, axis in zip(p.positions, p.axes):
+        Q = np.empty((len(p.positions), len(q)))
+        for i, (target, axis) in enumerate(zip(p.positions, p.axes)):
             for _ in range(max_iter):
                 pin.forwardKinematics(model, data, q)
                 M = pin.updateFramePlacement(model, data, f)
@@ -71,9 +79,18 @@ def dls_reference(cm, toolpath, q0, tol=1e-5, max_iter=20, damping=1e-4):
                 J = np.vstack([J[:3], P @ J[3:]])
                 q = q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e)
                 iters += 1
+            Q[i] = q
             pos_err[k] = np.linalg.norm(e[:3])
             ax_err[k] = np.linalg.norm(e[3:])
             k += 1
+        if limits is not None:
+            v, a = limits
+            path = ta.SplineInterpolator(np.linspace(0.0, 1.0, len(Q)), Q)
+            inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.column_stack([-v, v])),
+                                constraint.JointAccelerationConstraint(np.column_stack([-a, a]))], path,
+                               parametrizer="ParametrizeConstAccel")
+            traj = inst.compute_trajectory()
+            traj(np.arange(0.0, traj.duration, sample_time))
     return time.perf_counter() - t0, iters / n, pos_err.max(), ax_err.max()
 
 

@@ -210,8 +210,6 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
 
     tp, jp = solve(0.0)
     rate = sharp = rate_of(jp)
-    if sharp.holds:
-        return tp, jp, CornerRounding("automatic", 0.0, 0.0, rate, sharp, (), 0.0, 0.0, 1.0)
     kind, spl = cell.pattern.type, cell.pattern.samples_per_loop
     reach = MAX_CORNER + 2.0 / spl
     t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
@@ -233,6 +231,17 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
             out.append(w)
         return out
 
+    # a corner that holds sharp still gets the blend of one sample: the sampled joints round it that
+    # much anyway, and the toolpath between samples is then the curve they follow
+    # (not at the pass's first and last sample, where the approach and the retract meet it)
+    d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
+               for i, q in quarters.items()}
+    if sharp.holds:  # every corner: the blend of one sample
+        d = {i: d_floor[i] for i in geoms}
+        tp, jp = solve(widths_of(d))
+        at = np.concatenate([d[i] for i in sorted(d)])
+        return tp, jp, CornerRounding("automatic", corner_radius(R, float(at.max())), float(at.max()), rate_of(jp),
+                                      sharp, (len(geoms),), float(at.min()), corner_radius(R, float(at.min())), 1.0)
     t_sharp = corner_times(jp)
     # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
     # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
@@ -276,11 +285,6 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
         loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
         return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
 
-    # a corner that holds sharp still gets the blend of one sample: the sampled joints round it that
-    # much anyway, and the toolpath between samples is then the curve they follow
-    # (not at the pass's first and last sample, where the approach and the retract meet it)
-    d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
-               for i, q in quarters.items()}
     with np.errstate(divide="ignore"):
         d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
     tp, jp = solve(widths_of(d))
