@@ -8,7 +8,7 @@ is read from the exact per-interval rate of the joint spline (:func:`corner_loop
 acceleration of a parabolic blend scales as ``1/(δ T²)``, so that loop time scales as
 ``1/sqrt(δ)``, which gives each corner's ``δ``; the passes whose corners changed are solved again
 and corrected the same way (the first correction also sharpens corners with room to spare) until
-every corner holds (a corner whose widening gives nothing back is left as it is). Corners that
+every corner holds (a corner whose widening twice gives nothing back is left as it is). Corners that
 hold sharp get the blend of one sample (``1/samples_per_loop``), which the sampled joints make anyway.
 
 The blend is parabolic: constant acceleration along the tool axis, the shortest reversal (the
@@ -291,14 +291,15 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
     rate = rate_of(jp)
     rounds = [len(geoms)]
     t_prev = {}
-    frozen = {i: np.zeros(len(t), bool) for i, t in t_sharp.items()}
+    stuck = {i: np.zeros(len(t), int) for i, t in t_sharp.items()}
     for _ in range(max_rounds):
         t_now = corner_times(jp)
         changed = set()
         for i, t in t_now.items():
-            if i in t_prev:  # a corner whose last widening gave nothing back is left as it is
-                frozen[i] |= (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
-            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & ~frozen[i]
+            if i in t_prev:  # a corner whose last two widenings gave nothing back is left as it is
+                same = (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
+                stuck[i] = np.where(same, stuck[i] + 1, 0)
+            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & (stuck[i] < 2)
             if np.any(fail):
                 # (a corrected corner aims lower still: one more solve should do)
                 want = width_for(ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
