@@ -354,7 +354,9 @@ class Plan:
             f"cell      {cell.name} ({cell.path.name if cell.path else ''}): {m.cell_model.robot.name}, "
             f"{pat.type} R {pat.R * 1e3:g} mm, a {pat.a * 1e3:g} mm, pitch {pat.pitch * 1e3:g} mm",
             f"toolpath  {len(tp.passes)} passes, {sum(p.loops for p in tp.passes):.0f} loops, {tp.n_poses} poses; "
-            f"corner rounding {corner.radius_m * 1e3:.2f} mm ({corner.mode})"
+            "corner rounding " + (f"{corner.radius_min_m * 1e3:.2f}–{corner.radius_m * 1e3:.2f} mm per corner"
+                                  if corner.radius_min_m is not None and corner.radius_min_m < corner.radius_m
+                                  else f"{corner.radius_m * 1e3:.2f} mm") + f" ({corner.mode})"
             + (f"; sharp corners would need a loop time of {corner.sharp.min_feasible_loop_time_s:.3f} s"
                if corner.sharp else ""),
             f"IK        max error {f('max_position_error_m', '.4f', 1e3)} mm, "

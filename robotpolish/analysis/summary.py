@@ -361,7 +361,10 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) ->
     outer, outer_i = m.get("wear_outer_share", np.nan), m.get("wear_outer_share_ideal", np.nan)
     if np.isfinite(outer) and outer - outer_i > OUTER_SHARE_GAP and delta > 0 and kind != "trochoid":
         t_sharp = _sharp_loop_time(corner, T, delta, cell)
-        out.append(Advice(f"the corner rounding ({_radius(R, delta) * 1e3:.2f} mm) spends {outer:.2f} of the polishing "
+        lo, hi = getattr(corner, "radius_min_m", None), getattr(corner, "radius_m", None)
+        size = (f"{lo * 1e3:.2f}–{hi * 1e3:.2f} mm per corner, {_radius(R, delta) * 1e3:.2f} mm on average"
+                if lo is not None and hi is not None and hi > lo else f"{_radius(R, delta) * 1e3:.2f} mm")
+        out.append(Advice(f"the corner rounding ({size}) spends {outer:.2f} of the polishing "
                           f"time in the outer 10 % of the stroke (ideal {outer_i:.2f}); sharp corners hold from a "
                           f"loop time of {t_sharp:.2f} s", "wear_outer_share", "lower",
                           {"process.loop_time": round(t_sharp * 1.02, 3)}))
