@@ -10,7 +10,9 @@ along its axis (a patch), with the robot's kind of errors in the motion, under p
 control, :func:`contact_map` must take the row kernel (:func:`_stencil_rows`) and give the same
 fields within 1e-9 of each field's maximum, the same contact time and mean force within 1e-9
 relative. (The kernel itself agrees with the old per-hit loop to ~3e-13 of the field maxima and its
-metrics to 1e-9 relative on the plate, knee and 100k-pose cylinder and plate benchmark cells.)
+metrics to 1e-9 relative on the plate, knee and 100k-pose cylinder and plate benchmark cells.) The
+general, node-by-node stencil (:func:`_stencil_nodes`, spheres, meshes, curved grid lines) is held to
+the same reference on a sphere cap, the knee mesh and a cylinder with the carrier round its arc.
 """
 
 from __future__ import annotations
@@ -58,6 +60,16 @@ def _cell(tmp_path, part: str, direction, process: dict | None = None):
         if part == "narrow":  # the tool overhangs the plate: footprints cut by its edges
             cell["workpiece"]["surface"]["size"] = [120, 48]
             cell["carrier"]["margin"] = 2
+    elif part == "sphere":  # a sphere cap: the general (node by node) stencil, areas not uniform
+        cell["workpiece"] = {"pose": {"xyz": [700, 0, 0]}, "surface": {"type": "sphere", "radius": 200, "angle": 25}}
+        cell["carrier"] = {"type": "raster", "direction": direction, "step_over": 12, "passes": 2, "margin": 5}
+        cell["obstacles"] = []
+    elif part == "knee":  # the knee condyle mesh: the general stencil
+        knee = yaml.safe_load((CELLS / "knee.yaml").read_text())
+        cell["workpiece"] = knee["workpiece"]
+        cell["workpiece"]["surface"]["file"] = str(CELLS / knee["workpiece"]["surface"]["file"])
+        cell["carrier"] = {**knee["carrier"], "direction": direction, "passes": 2}
+        cell["obstacles"] = []
     else:
         cell["workpiece"] = {"pose": {"xyz": [700, 0, 50], "rpy": [0, 0, 20]},
                              "surface": {"type": "cylinder", "radius": 150, "length": 80, "angle": 30}}
@@ -146,10 +158,46 @@ def test_row_kernel_equals_the_brute_force_accumulation(tmp_path, monkeypatch, p
         assert cm.metrics["normal_force_mean_n"] == pytest.approx(model.force, rel=1e-12)
 
 
-def test_the_brute_force_reference_sees_a_wrong_kernel(tmp_path, monkeypatch):
+def _compare(cm, motion, grid, cell, model):
+    """``cm`` against the brute-force reference: fields within ``RTOL`` of each field's maximum, the
+    same footprints node for node, contact time and mean force within ``RTOL`` relative."""
+    removal, dwell, ctime, wear, force_time, contact_time = _brute_force(motion, grid, cell.tool, model)
+    assert contact_time > 0 and removal.max() > 0 and np.count_nonzero(ctime) > 100
+    for name, ref in (("removal", removal), ("dwell", dwell), ("contact_time", ctime), ("tool_wear", wear)):
+        got = getattr(cm, name)
+        assert np.abs(got - ref).max() <= RTOL * np.abs(ref).max(), name
+    assert np.array_equal(cm.contact_time > 0, ctime > 0)
+    assert cm.metrics["contact_time_s"] == pytest.approx(contact_time, rel=RTOL)
+    assert cm.metrics["normal_force_mean_n"] == pytest.approx(force_time / contact_time, rel=RTOL) \
+        if model.pressure_known else "normal_force_mean_n" not in cm.metrics
+
+
+@pytest.mark.parametrize("part,direction,process", [
+    ("sphere", "x", None), ("sphere", [1, 1, 0], {"force": 20, "preston": 1e-7}), ("knee", "x", None),
+    ("knee", "x", {"force": 20}), ("cylinder", "y", None)])
+def test_general_stencil_equals_the_brute_force_accumulation(tmp_path, monkeypatch, part, direction, process):
+    """The general, node-by-node stencil (:func:`_stencil_nodes`) on a sphere cap, the knee mesh and a
+    cylinder with the carrier round its arc (curved grid lines), with the robot's kind of errors:
+    every sample through it, the same fields as the brute force within 1e-9 of each field's maximum."""
+    cell = _cell(tmp_path, part, direction, process)
+    grid = surface_grid(cell)
+    model = ContactModel.from_cell(cell)
+    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
+    seen, rows = [], []
+    general, kernel = contact._stencil_nodes, contact._stencil_rows
+    monkeypatch.setattr(contact, "_stencil_nodes", lambda *a, **k: seen.append(len(a[1])) or general(*a, **k))
+    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[3])) or kernel(*a, **k))
+    cm = contact_map(motion, grid, cell.tool, model)
+    assert sum(seen) == int(motion.polishing.sum()) and not rows  # every sample through the general stencil
+    assert cm.metrics["truncated_share"] == 0
+    _compare(cm, motion, grid, cell, model)
+
+
+@pytest.mark.parametrize("part", ["plate", "sphere"])
+def test_the_brute_force_reference_sees_a_wrong_kernel(tmp_path, monkeypatch, part):
     """The comparison above fails for a kernel that is off by one grid step along the carrier: the
     tolerance is a real bound."""
-    cell = _cell(tmp_path, "plate", "x")
+    cell = _cell(tmp_path, part, "x")
     grid = surface_grid(cell)
     model = ContactModel.from_cell(cell)
     motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))

@@ -420,43 +420,45 @@ def _stripe_ratio(p: np.ndarray) -> float:
     return worst
 
 
-def _accumulate(acc, ii, sid, zh, rho2h, dth, r, half, h, k, force, areap, tool_edges):
-    """Add the contributions of stencil hits (flat padded node ``ii``, sample ``sid``, axial ``z``,
-    ``ρ²``, weight ``dt``: the sample's) to ``(load = ∫ p dt, dwell = ∫ p/F dt, contact time, tool wear
-    = ∫ p dA dt per bin, force x time and contact time per sample)``. All hits of a sample come in one
-    call, one after the other (``sid`` non-decreasing)."""
+def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges):
+    """Add the contributions of stencil hits (flat padded node ``ii``, axial ``z`` [m], ``ρ²`` [m²]) to
+    ``(load = ∫ p dt, dwell = ∫ p/F dt, contact time, tool wear = ∫ p dA dt per bin, force x time and
+    contact time per sample)``. The hits come sample after sample: ``counts`` hits of each sample, of
+    time step ``dts`` [s] (samples without hits have count 0). ``rho2h`` is overwritten."""
     removal, dwell, ctime, tool_wear, fdt, cdt, ext = acc
     if not len(ii):
         return
-    if len(sid) > 1 and np.any(sid[1:] < sid[:-1]):
-        o = np.argsort(sid, kind="stable")
-        ii, sid, zh, rho2h, dth = ii[o], sid[o], zh[o], rho2h[o], dth[o]
+    some = counts > 0
+    counts, dts = counts[some], dts[some]
     # radial interference; the tool's end faces cut the contact line: a node is shared by a
     # linear ramp over one grid step there (not counted whole or not at all)
-    delta = r - np.sqrt(np.maximum(rho2h, 0.0))
+    delta = np.maximum(rho2h, 0.0, out=rho2h)
+    np.sqrt(delta, out=delta)
+    np.subtract(r, delta, out=delta)
     az = np.abs(zh)
     end = np.flatnonzero(az > half - 0.5 * h)  # the ramp is 1 elsewhere
     if len(end):
         delta[end] *= np.clip((half - az[end]) / h + 0.5, 0.0, 1.0)
     area = areap if np.isscalar(areap) else areap[ii]
-    starts = np.flatnonzero(np.concatenate([[True], sid[1:] != sid[:-1]]))  # each sample's first hit
-    counts = np.diff(np.append(starts, len(sid)))
+    starts = np.cumsum(counts) - counts  # each sample's first hit
     S = np.add.reduceat(delta * area, starts)  # ∫ δ dA per sample [m³]
-    dts = dth[starts]  # each sample's dt
     touched = S > 0
     inv = 1.0 / np.where(touched, S, 1.0)
     scale = force * inv if force is not None else k  # pressure per interference, per sample
-    w = delta * np.repeat(dts * scale, counts) if force is not None else delta * (dth * k)  # p dt
+    w = np.repeat(dts * scale if force is not None else dts * k, counts)
+    w *= delta  # p dt
     lo = int(ii.min())
     jj = ii - lo
     n = int(jj.max()) + 1
     removal[lo:lo + n] += np.bincount(jj, weights=w, minlength=n)
-    dwell[lo:lo + n] += np.bincount(jj, weights=delta * np.repeat(dts * inv, counts), minlength=n)
-    ctime[lo:lo + n] += np.bincount(jj, weights=np.where(delta > 0, dth, 0.0), minlength=n)
+    t = np.repeat(dts * inv, counts)
+    t *= delta
+    dwell[lo:lo + n] += np.bincount(jj, weights=t, minlength=n)
+    on = delta > 0  # the footprint's axial extent per sample, time-weighted
+    ctime[lo:lo + n] += np.bincount(jj, weights=np.where(on, np.repeat(dts, counts), 0.0), minlength=n)
     Fs = S * scale
     fdt[0] += float(np.sum(Fs[touched] * dts[touched]))
     cdt[0] += float(np.sum(dts[touched]))
-    on = delta > 0  # the footprint's axial extent per sample, time-weighted
     zlo = np.minimum.reduceat(np.where(on, zh, np.inf), starts)
     zhi = np.maximum.reduceat(np.where(on, zh, -np.inf), starts)
     ok = np.isfinite(zlo) & np.isfinite(zhi)
@@ -464,8 +466,78 @@ def _accumulate(acc, ii, sid, zh, rho2h, dth, r, half, h, k, force, areap, tool_
     nz = len(tool_wear)
     # the tool-wear bin of each hit (uniform bins; hits beyond the end edges go to the end bins)
     e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
-    zb = np.clip(np.floor((zh - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
-    tool_wear += np.bincount(zb, weights=w * area, minlength=nz)
+    zb = np.subtract(zh, e0)
+    zb *= 1.0 / bw
+    np.floor(zb, out=zb)
+    np.clip(zb, 0, nz - 1, out=zb)
+    w *= area
+    tool_wear += np.bincount(zb.astype(np.intp), weights=w, minlength=nz)
+
+
+def _stencil_nodes(comp, grp, slope, m_off, K: int, step_maj: int, step_min: int, base, P, V, r: float, lim: float,
+                   chunk: int, block: int = 32768):
+    """The general stencil of :func:`contact_map`, node by node: for each chunk of ``chunk`` samples of
+    ``grp`` (their row shifts ``slope`` per stencil row ``m_off``, ``2K+1`` nodes per row along the
+    flat padded index step ``step_min``, rows along ``step_maj``, anchored at the flat padded nodes
+    ``base`` of all samples), the hits ``ρ² < r²``, ``|z| < lim`` [m] against the TCPs ``P`` and
+    axes ``V``: yields ``(samples (n,), flat padded node, row of the sample in the chunk, z [m], ρ² [m²],
+    samples whose footprint reaches the stencil's edge)``, the hits of each sample one after the other.
+    The nodes' coordinates ``comp`` (X, Y, Z flat padded [m]) are gathered and reduced in blocks of
+    about ``block`` nodes into preallocated scratch (in cache), with the same operations in the same
+    order as a whole-chunk evaluation (the same hits and values, bit for bit; only the nodes' hits are
+    kept, found once by ``flatnonzero``). The padding keeps every stencil index on the padded grid
+    (``mode="clip"`` only for speed: no index is ever clamped)."""
+    X, Y, Z = comp
+    M2, K2 = len(m_off), 2 * K + 1
+    S = M2 * K2
+    sub = max(1, min(chunk, block // S))  # samples per block
+    kk = np.arange(-K, K + 1) * step_min
+    mm = m_off * step_maj
+    r2 = r * r
+    idx_b = np.empty(sub * S, np.int64)
+    dx_b, dy_b, dz_b, z_b, t_b = np.empty((5, sub * S))
+    hit_b, h2_b = np.empty((2, sub * S), bool)
+    for c0 in range(0, len(grp), chunk):
+        g = grp[c0:c0 + chunk]
+        parts, edge = [], 0
+        for s0 in range(0, len(g), sub):
+            gs = g[s0:s0 + sub]
+            n = len(gs)
+            ns = n * S
+            shift = np.rint(slope[c0 + s0:c0 + s0 + n, None] * m_off[None, :]).astype(np.int64)  # (n, M2)
+            rowoff = shift * step_min
+            rowoff += mm
+            rowoff += base[gs][:, None]
+            idx = idx_b[:ns]
+            np.add(rowoff[:, :, None], kk, out=idx.reshape(n, M2, K2))  # flat padded node index
+            Pg, Vg = P[gs], V[gs]
+            dx, dy, dz, z, t = dx_b[:ns], dy_b[:ns], dz_b[:ns], z_b[:ns], t_b[:ns]
+            for d, x, c in ((dx, X, 0), (dy, Y, 1), (dz, Z, 2)):
+                np.take(x, idx, out=d, mode="clip")
+                d.reshape(n, S)[...] -= Pg[:, c, None]
+            np.multiply(dx.reshape(n, S), Vg[:, 0, None], out=z.reshape(n, S))  # z = d . V
+            np.multiply(dy.reshape(n, S), Vg[:, 1, None], out=t.reshape(n, S))
+            z += t
+            np.multiply(dz.reshape(n, S), Vg[:, 2, None], out=t.reshape(n, S))
+            z += t
+            rho2 = dx  # ρ² = |d|² - z²
+            rho2 *= dx
+            np.multiply(dy, dy, out=t)
+            rho2 += t
+            np.multiply(dz, dz, out=t)
+            rho2 += t
+            np.multiply(z, z, out=t)
+            rho2 -= t
+            hit, h2 = hit_b[:ns], h2_b[:ns]
+            np.less(rho2, r2, out=hit)
+            np.abs(z, out=t)
+            np.less(t, lim, out=h2)
+            hit &= h2
+            hs = hit.reshape(n, M2, K2)
+            edge += int(np.count_nonzero(hs[:, :, [0, -1]].any(axis=(1, 2)) | hs[:, [0, -1], :].any(axis=(1, 2))))
+            f = np.flatnonzero(hit)
+            parts.append((idx[f], f // S + s0, z[f], rho2[f]))
+        yield (g, *(np.concatenate([p[i] for p in parts]) for i in range(4)), edge)
 
 
 def _row_lines(grid: SurfaceGrid, minor_a: bool):
@@ -822,7 +894,6 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
         cmaj = (cb if use_b else ca)[grp]
         slope = (ca if use_b else cb)[grp] / np.where(cmaj == 0, 1.0, cmaj)
         m_off = np.arange(-M, M + 1)
-        k_off = np.arange(-K, K + 1)
         step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
         rowgrid = _row_lines(grid, minor_a=use_b) if np.isscalar(areap) else None
         # a plane's stencil unsheared (every row's shift 0) and longer along the tool axis than across:
@@ -852,26 +923,12 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
                 x = np.full((nap, nbp), 1e6)
                 x[pad:pad + na, pad:pad + nb] = np.where(grid.valid, grid.points[..., c], 1e6)
                 comp.append(x.ravel())
-        X, Y, Z = comp
-        for c0 in range(0, len(grp), chunk):
-            g = grp[c0:c0 + chunk]
-            base = (ia[g] + pad) * nbp + (ib[g] + pad)
-            shift = np.rint(slope[c0:c0 + chunk, None] * m_off[None, :]).astype(np.int64)  # (n, 2M+1)
-            idx = (base[:, None, None] + (m_off * step_maj)[None, :, None] + (shift * step_min)[:, :, None]
-                   + (k_off * step_min)[None, None, :])  # (n, 2M+1, 2K+1) flat padded node index
-            Pg, Vg = P[g], V[g]
-            dx = X[idx] - Pg[:, 0, None, None]
-            dy = Y[idx] - Pg[:, 1, None, None]
-            dz = Z[idx] - Pg[:, 2, None, None]
-            z = dx * Vg[:, 0, None, None] + dy * Vg[:, 1, None, None] + dz * Vg[:, 2, None, None]
-            rho2 = dx * dx + dy * dy + dz * dz - z * z
-            hit = (rho2 < r * r) & (np.abs(z) < half + h / 2)
-            edge = hit[:, :, [0, -1]].any(axis=(1, 2)) | hit[:, [0, -1], :].any(axis=(1, 2))
-            truncated += int(np.count_nonzero(edge))
-            ii = idx[hit]
-            dth = np.broadcast_to(dt[g][:, None, None], hit.shape)[hit]
-            sid = np.broadcast_to(g[:, None, None], hit.shape)[hit]
-            _accumulate(acc, ii, sid, z[hit], rho2[hit], dth, r, half, h, k, force, areap, tool_edges)
+        hits = _stencil_nodes(comp, grp, slope, m_off, K, step_maj, step_min, (ia + pad) * nbp + (ib + pad), P, V,
+                              r, half + h / 2, chunk)
+        for g, ii, row, zh, rho2h, edge in hits:
+            truncated += edge
+            _accumulate(acc, ii, np.bincount(row, minlength=len(g)), dt[g], zh, rho2h, r, half, h, k, force, areap,
+                        tool_edges)
     removal = removal.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel()
     ctime = ctime.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel()
     dwell = dwell.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].reshape(na, nb)
