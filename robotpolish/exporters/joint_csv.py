@@ -24,41 +24,16 @@ import numpy as np
 
 from ..robots import RobotDefinition
 from ..trajectory import Trajectory
-from ._common import _EXACT_LIMIT, ProgramInfo, _fields, format_rows, write_all
+from ._common import ProgramInfo, format_rows, write_all
 
 LANGUAGE = None  # any robot
 DIGITS_RAD = 9  # 1e-9 rad = 6e-8 deg
 DIGITS_T = 6  # 1 us
 def fixed_columns_text(columns: np.ndarray, digits) -> str:
     """The rows of ``columns`` (n, k) as CSV text: fields joined by ``,``, each row ended by a newline,
-    column j formatted as ``"%.<digits[j]>f"`` (``"%d"`` where ``digits[j]`` is None).
-
-    Byte-identical to ``format_rows(",".join(formats) + "\\n", columns)`` (Python's ``%``
-    formatting, correctly rounded), in a few array operations over each run of alike columns
-    instead of one formatting call per value: the fields are drawn right-aligned, one row per
-    character position, transposed into one character matrix and their characters picked out
-    in row order.
-    """
-    columns = np.asarray(columns, dtype=float)
-    if columns.ndim == 1:
-        columns = columns[:, None]
-    n, k = columns.shape
-    if n == 0:
-        return ""
-    if np.abs(columns[np.isfinite(columns)]).max(initial=0.0) >= _EXACT_LIMIT:  # hundreds of digits: Python's
-        return format_rows(",".join("%d" if d is None else f"%.{d}f" for d in digits) + "\n", columns)
-    chars, keep, j = [], [], 0
-    while j < k:  # runs of consecutive columns with the same format, the values of a run in row order
-        e = j + 1
-        while e < k and digits[e] == digits[j]:
-            e += 1
-        c, kp = _fields(columns[:, j:e].ravel(), digits[j], 10 if e == k else 44)  # newline or comma
-        if e == k and e - j > 1:  # the last run: commas between its own columns
-            c.reshape(c.shape[0], n, e - j)[-1, :, :-1] = 44
-        chars.append(c.T.reshape(n, -1))  # (positions, n m) -> (n, m positions)
-        keep.append(kp.T.reshape(n, -1))
-        j = e
-    return np.hstack(chars)[np.hstack(keep)].tobytes().decode("ascii")
+    column j formatted as ``"%.<digits[j]>f"`` (``"%d"`` where ``digits[j]`` is None), byte-identical
+    to Python's ``%`` (:func:`~robotpolish.exporters._common.format_rows`)."""
+    return format_rows(",".join("%d" if d is None else f"%.{d}f" for d in digits) + "\n", columns)
 
 
 def csv_text(trajectory: Trajectory) -> str:
