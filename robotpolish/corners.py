@@ -23,7 +23,7 @@ The rounding radius reported is the real ``v²/A = 4Rδ/(1 - 2δ)`` (:func:`~rob
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -44,12 +44,6 @@ PROBE_WIDTHS = (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.09, 0.12)
 PROBE_LOOPS = 6.0
 #: the quantile of the probed corners' ratios the curve follows
 PROBE_QUANTILE = 0.5
-
-
-@dataclass(frozen=True)
-class _Joints:  # the (u, q) of a probed stretch, for corner_loop_times
-    u: np.ndarray
-    q: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -137,44 +131,45 @@ class CornerRounding:
         return out
 
 
-def rate_summary(joint_path, limits, loop_time: float) -> RateSummary:
-    """Exact largest uniform rate of every pass of a joint path; the worst pass's."""
-    worst = None
-    for pj in joint_path.passes:
-        r = max_uniform_rate(pass_spline(pj.u, pj.q), limits)
-        if worst is None or r.min_feasible_loop_time_s > worst[1].min_feasible_loop_time_s:
-            worst = (pj.index, r)
-    i, r = worst
+def pass_rates(joint_path, limits) -> dict:
+    """Pass index -> :func:`~robotpolish.timing.max_uniform_rate` of its joint spline."""
+    return {pj.index: max_uniform_rate(pass_spline(pj.u, pj.q), limits) for pj in joint_path.passes}
+
+
+def rate_summary(joint_path, limits, loop_time: float, rates: dict | None = None) -> RateSummary:
+    """Exact largest uniform rate of every pass of a joint path (``rates`` from :func:`pass_rates`
+    if already known); the worst pass's."""
+    rates = pass_rates(joint_path, limits) if rates is None else rates
+    i = max(rates, key=lambda k: rates[k].min_feasible_loop_time_s)  # the first of equals, in pass order
+    r = rates[i]
     return RateSummary(float(r.min_feasible_loop_time_s), bool(r.allows(loop_time)), int(i),
                        joint_path.joint_names[r.joint], float(r.u), r.kind)
 
 
-def corner_loop_times(pj, rate, kind: str, loops: int, reach: float):
+def corner_loop_times(u, rate, kind: str, loops: int, reach: float):
     """Per corner of one pass: the shortest loop time its acceleration allows [s].
 
     Args:
-        pj: the pass's joints (``u`` [loops], ``q`` [rad]).
-        rate: :func:`~robotpolish.timing.max_uniform_rate` of its spline.
+        u: (n,) the pass's waypoint parameters [loops].
+        rate: :func:`~robotpolish.timing.max_uniform_rate` of its joint spline.
         reach: waypoint intervals farther than this from every corner [loops] belong to no corner.
 
     Returns:
         quarters (m,) (the corner at ``u = q/4``), t_corner (m,) [s] (0 where nothing binds by
-        acceleration near it), t_stroke [s]: the longest loop time the intervals away from the
-        corners, or bound by velocity, need (no rounding shortens it).
+        acceleration near it).
     """
     quarters = corner_quarters(kind, loops)
-    uc = 0.5 * (pj.u[1:] + pj.u[:-1])
+    uc = 0.5 * (u[1:] + u[:-1])
     t = 1.0 / np.maximum(rate.interval_rate, 1e-300)
     j = np.clip(np.rint(np.interp(uc, quarters / 4.0, np.arange(len(quarters)))), 0, len(quarters) - 1).astype(int)
     near = np.abs(uc - quarters[j] / 4.0) <= reach
     acc = rate.interval_acceleration & near
     t_corner = np.zeros(len(quarters))
     np.maximum.at(t_corner, j[acc], t[acc])
-    t_stroke = float(t[~acc].max()) if np.any(~acc) else 0.0
-    return quarters, t_corner, t_stroke
+    return quarters, t_corner
 
 
-def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
+def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
     """The corner rounding of ``cell`` and the toolpath and joint path built with it.
 
     Args:
@@ -182,9 +177,9 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
             a half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.patterns.tri`);
             ``only``: the pass indices to solve again, the others taken from ``previous``.
         limits: the :class:`~robotpolish.timing.JointLimits` the rate must hold.
-        probe: ``probe(corner, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
-            ``u0..u1`` [loops] of that pass built with the blend half-width ``corner`` [loops] on
-            every corner, followed from the configuration of ``pass_joints`` (the sharp solve's) at ``u0``.
+        probe: ``probe(geometry, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
+            ``u0..u1`` [loops] of a pass geometry (the sharp one, given one blend half-width for
+            every corner), followed from the configuration of ``pass_joints`` (the sharp solve's) at ``u0``.
         max_rounds: correction rounds of the per-corner search after the sharp solve.
 
     Returns ``(toolpath, joint_path, CornerRounding)``.
@@ -209,19 +204,21 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
         return tp, jp, CornerRounding("from the cell", corner_radius(R, d), d, rate)
 
     tp, jp = solve(0.0)
-    rate = sharp = rate_of(jp)
     kind, spl = cell.pattern.type, cell.pattern.samples_per_loop
     reach = MAX_CORNER + 2.0 / spl
     t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
     geoms = {g.index: g for g in tp.geometries}
     quarters = {i: corner_quarters(kind, g.loops) for i, g in geoms.items()}
 
-    def corner_times(jp_):
-        out = {}
-        for pj in jp_.passes:
-            r = max_uniform_rate(pass_spline(pj.u, pj.q), limits)
-            out[pj.index] = corner_loop_times(pj, r, kind, geoms[pj.index].loops, reach)[1]
-        return out
+    def measure(jp_):
+        """The rate summary and, per pass, the corners' loop times [s], from one spline per pass."""
+        rates = pass_rates(jp_, limits)
+        times = {pj.index: corner_loop_times(pj.u, rates[pj.index], kind, geoms[pj.index].loops, reach)[1]
+                 for pj in jp_.passes}
+        return rate_summary(jp_, limits, T, rates), times
+
+    rate, t_sharp = measure(jp)
+    sharp = rate
 
     def widths_of(d):  # per pass, per quarter loop, from the corners' half-widths
         out = []
@@ -242,7 +239,6 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
         at = np.concatenate([d[i] for i in sorted(d)])
         return tp, jp, CornerRounding("automatic", corner_radius(R, float(at.max())), float(at.max()), rate_of(jp),
                                       sharp, (len(geoms),), float(at.min()), corner_radius(R, float(at.min())), 1.0)
-    t_sharp = corner_times(jp)
     # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
     # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
     # of PROBE_WIDTHS; the median of its corners' ratios)
@@ -257,9 +253,9 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
     over = t0 > T
     grid, ratio = [0.0], [1.0]
     for w in PROBE_WIDTHS:
-        u, q = probe(w, pj_w, u0, u1)
+        u, q = probe(replace(g_w, corner=w), pj_w, u0, u1)
         r = max_uniform_rate(pass_spline(u, q), limits)
-        t_w = corner_loop_times(_Joints(u, q), r, kind, g_w.loops, reach)[1][inside]
+        t_w = corner_loop_times(u, r, kind, g_w.loops, reach)[1][inside]
         grid.append(w)
         ratio.append(float(np.quantile(t_w[over] / t0[over], PROBE_QUANTILE)) if np.any(over) else 1.0)
     grid, ratio = np.array(grid), np.minimum.accumulate(np.array(ratio))
@@ -288,12 +284,11 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
     with np.errstate(divide="ignore"):
         d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
     tp, jp = solve(widths_of(d))
-    rate = rate_of(jp)
+    rate, t_now = measure(jp)
     rounds = [len(geoms)]
     t_prev = {}
     stuck = {i: np.zeros(len(t), int) for i, t in t_sharp.items()}
     for _ in range(max_rounds):
-        t_now = corner_times(jp)
         changed = set()
         for i, t in t_now.items():
             if i in t_prev:  # a corner whose last two widenings gave nothing back is left as it is
@@ -311,7 +306,7 @@ def choose_corners(cell, solve, limits, probe=None, max_rounds: int = 4):
         if not changed:
             break
         tp, jp = solve(widths_of(d), only=changed, previous=(tp, jp))
-        rate = rate_of(jp)
+        rate, t_now = measure(jp)
         rounds.append(len(changed))
     at = np.concatenate([d[i] for i in sorted(d)])
     d_max, d_min = float(at.max()), float(at.min())

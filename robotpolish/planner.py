@@ -38,7 +38,7 @@ from .ik import (
 )
 from .model import CellModel, build_cell_model
 from .timing import JointLimits, TimedProgram, time_program
-from .toolpath import Toolpath, build_toolpath, pass_geometries
+from .toolpath import Toolpath, build_toolpath
 from .trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -130,21 +130,17 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return tp, jp
 
-    sharp = {}  # the sharp pass geometries the probes reshape
-
-    def probe(width, pj, u0, u1):
+    def probe(geometry, pj, u0, u1):
         t = time.perf_counter()
-        if not sharp:
-            sharp.update((g.index, g) for g in pass_geometries(cell, corner=0.0))
         spl = cell.pattern.samples_per_loop
         i0, i1 = int(round(u0 * spl)), int(round(u1 * spl))
-        e = replace(sharp[pj.index], corner=width).evaluate(np.arange(i0, i1 + 1) / spl)
+        e = geometry.evaluate(np.arange(i0, i1 + 1) / spl)
         x_ref = ik.tcp_poses(pj.q[i0][None])[1][0, :, 0]  # keep the spindle roll of pj
         Q, _ = ik.follow(e["positions"], e["axes"], x_ref, pj.q[i0], loop_time / spl)
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return e["u"], Q
 
-    tp, jp, corner = choose_corners(cell, solve, limits, probe=probe)
+    tp, jp, corner = choose_corners(cell, solve, limits, probe)
 
     t = time.perf_counter()
     ends = approach_configurations(cm, tp, jp, cell.process.approach, ik=ik)

@@ -179,7 +179,7 @@ def test_each_corner_gets_the_rounding_it_needs(plate_plan):
     for g, pj in zip(p.toolpath.geometries, p.joint_path.passes):
         q = corner_quarters(g.kind, g.loops)
         w = g.corners[q]
-        t = corner_loop_times(pj, max_uniform_rate(pass_spline(pj.u, pj.q), p.motion.limits), g.kind, g.loops,
+        t = corner_loop_times(pj.u, max_uniform_rate(pass_spline(pj.u, pj.q), p.motion.limits), g.kind, g.loops,
                               0.15)[1]
         assert t.max() <= T * (1 + 1e-9)
         rounded.append(t[w > 0] / T)
