@@ -81,6 +81,13 @@ def corner_quarters(kind: str, loops: int) -> np.ndarray:
     return np.array([q for q in range(4 * loops + 1) if (q / 4) % 1.0 in corner_parameters(kind)], dtype=np.int64)
 
 
+def corner_widths(kind: str, loops: int, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(quarters, half-widths)`` of a pass's corners from per-quarter-loop ``widths`` [loops] (as
+    :func:`tri` reads them: indices beyond the array take its end values)."""
+    q = corner_quarters(kind, loops)
+    return q, np.asarray(widths, dtype=float)[np.clip(q, 0, len(widths) - 1)]
+
+
 def corner_radius(R: float, halfwidth: float) -> float:
     """Rounding radius ``v²/A`` [m] of a blend of half-width ``halfwidth`` [loops] on amplitude ``R`` [m].
 

@@ -81,7 +81,7 @@ class Toolpath:
 from .carrier import Carrier, read_cldata, read_points_csv, smooth  # noqa: E402
 from .cell import Cell  # noqa: E402
 from .errors import CellError  # noqa: E402
-from .patterns import corner_halfwidth, corner_quarters, pattern_uv  # noqa: E402
+from .patterns import corner_halfwidth, corner_widths, pattern_uv  # noqa: E402
 from .surfaces import Mesh, Surface, make_surface  # noqa: E402
 
 #: imported carrier points farther than this from the workpiece surface are an input error [m]
@@ -116,7 +116,7 @@ class PassGeometry:
         """The widest blend half-width of the pass's corners [loops]."""
         if self.corners is None:
             return self.corner
-        at = self.corners[np.clip(corner_quarters(self.kind, self.loops), 0, len(self.corners) - 1)]
+        at = corner_widths(self.kind, self.loops, self.corners)[1]
         return float(at.max()) if at.size else 0.0
 
     @property
@@ -200,7 +200,7 @@ def pass_geometries(cell: Cell, corner=None) -> list[PassGeometry]:
         widths, mean = None, corner
         if per_pass:
             widths = np.asarray(corner[i], dtype=float)
-            at = widths[np.clip(corner_quarters(pat.type, loops), 0, len(widths) - 1)]
+            at = corner_widths(pat.type, loops, widths)[1]
             mean = float(at.mean()) if at.size else 0.0
         out.append(PassGeometry(i, carrier, surface, cell.workpiece.pose.matrix, pat.type, pat.R, pat.a,
                                 pat.pitch, float(mean), tool.radius - tool.penetration, s0, loops, widths))

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..patterns import corner_parameters, corner_quarters
+from ..patterns import corner_parameters, corner_widths
 from ._common import ProgramInfo, comment_lines
 
 #: 840D comment lines kept well inside the control's block length (512 characters)
@@ -49,8 +49,8 @@ def block_boundaries(geom, samples_per_loop: int, samples_per_block: int = SAMPL
     n = geom.loops * samples_per_loop
     u = np.arange(0, n + 1, samples_per_block) / samples_per_loop
     if geom.corners is not None:  # per-corner rounding: the sharp ones
-        q = corner_quarters(geom.kind, geom.loops)
-        u = np.concatenate([u, q[geom.corners[np.clip(q, 0, len(geom.corners) - 1)] <= 0] / 4.0])
+        q, w = corner_widths(geom.kind, geom.loops, geom.corners)
+        u = np.concatenate([u, q[w <= 0] / 4.0])
     elif geom.corner <= 0:
         c = np.array(corner_parameters(geom.kind))
         if len(c):
