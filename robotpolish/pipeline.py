@@ -658,13 +658,11 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
             ideal = executor.submit(_timed, ideal_contact_map, cell)
         motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
         motion = _search_before_failing(motion, progress, executor)
-    except CellError as exc:  # name the file and line where a stage named only the key
+    except BaseException as exc:
         if ideal is not None:
             ideal.cancel()
-        raise cell.locate(exc) from None
-    except BaseException:
-        if ideal is not None:
-            ideal.cancel()
+        if isinstance(exc, CellError):  # name the file and line where a stage named only the key
+            raise cell.locate(exc) from None
         raise
     motion.stage_seconds["model"] = t_model
     return Plan(motion, executor, ideal)
