@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -37,3 +39,12 @@ def cell_file(tmp_path):
     def make(changes=None, base="plate.yaml", name="cell.yaml"):
         return write_cell(tmp_path, changes, base, name)
     return make
+
+
+def perturbed(motion, seed: int = 0):
+    """A :class:`~robotpolish.analysis.ToolMotion` with the robot's kind of error: the TCP off by up to
+    0.05 mm, the axis by up to 0.3°."""
+    rng = np.random.default_rng(seed)
+    P = motion.positions + rng.uniform(-5e-5, 5e-5, motion.positions.shape)
+    V = motion.axes + rng.uniform(-5e-3, 5e-3, motion.axes.shape)
+    return replace(motion, positions=P, axes=V / np.linalg.norm(V, axis=1, keepdims=True))

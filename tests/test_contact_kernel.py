@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
-from conftest import CELLS
+from conftest import CELLS, perturbed
 
 import robotpolish.analysis.contact as contact
 from robotpolish.analysis import ContactModel, ToolMotion, contact_map, surface_grid
@@ -42,14 +42,6 @@ def _cell(tmp_path, part: str, direction: str = "x", process: dict | None = None
     return load_cell(path)
 
 
-def _perturbed(motion: ToolMotion, seed: int = 0) -> ToolMotion:
-    """The motion with the robot's kind of error: the TCP off by up to 0.05 mm, the axis by up to 0.3°."""
-    rng = np.random.default_rng(seed)
-    P = motion.positions + rng.uniform(-5e-5, 5e-5, motion.positions.shape)
-    V = motion.axes + rng.uniform(-5e-3, 5e-3, motion.axes.shape)
-    return replace(motion, positions=P, axes=V / np.linalg.norm(V, axis=1, keepdims=True))
-
-
 def _reference(monkeypatch, motion, grid, tool, model):
     with monkeypatch.context() as m:
         m.setattr(contact, "_row_lines", lambda *a, **k: None)  # every group through the general loop
@@ -63,7 +55,7 @@ def test_fast_contact_map_equals_the_general_loop(tmp_path, monkeypatch, part, d
     cell = _cell(tmp_path, part, direction, process)
     grid = surface_grid(cell)
     model = ContactModel.from_cell(cell)
-    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
+    motion = perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
     fast = contact_map(motion, grid, cell.tool, model)
     ref = _reference(monkeypatch, motion, grid, cell.tool, model)
     assert ref.metrics["contact_time_s"] > 0
@@ -82,7 +74,7 @@ def test_nearest_nodes_equal_the_k_d_tree(tmp_path, part, direction):
     cell = _cell(tmp_path, part, direction)
     grid = surface_grid(cell)
     assert grid.lattice is not None
-    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)), seed=1)
+    motion = perturbed(ToolMotion.from_toolpath(build_toolpath(cell)), seed=1)
     rng = np.random.default_rng(2)
     P = np.concatenate([motion.positions, motion.positions + rng.normal(0, 0.02, motion.positions.shape)])
     flat_valid = np.flatnonzero(grid.valid.ravel())

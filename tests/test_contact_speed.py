@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
-from conftest import CELLS
+from conftest import CELLS, perturbed
 
 import robotpolish.analysis.contact as contact
 from robotpolish.analysis import (
@@ -80,14 +80,6 @@ def _cell(tmp_path, part: str, direction, process: dict | None = None):
     return load_cell(path)
 
 
-def _perturbed(motion: ToolMotion, seed: int = 0) -> ToolMotion:
-    """The TCP off by up to 0.05 mm and the axis by up to 0.3°, as a robot delivers it."""
-    rng = np.random.default_rng(seed)
-    P = motion.positions + rng.uniform(-5e-5, 5e-5, motion.positions.shape)
-    V = motion.axes + rng.uniform(-5e-3, 5e-3, motion.axes.shape)
-    return replace(motion, positions=P, axes=V / np.linalg.norm(V, axis=1, keepdims=True))
-
-
 def _brute_force(motion, grid, tool, model):
     """Every polishing sample against every valid node: (removal, dwell, contact time, tool wear,
     ∫ F dt, contact time [s])."""
@@ -138,7 +130,7 @@ def test_row_kernel_equals_the_brute_force_accumulation(tmp_path, monkeypatch, p
     model = ContactModel.from_cell(cell)
     motion = ToolMotion.from_toolpath(build_toolpath(cell))
     if part != "exact":  # exact: the ideal motion, the tool axis exactly along the grid's b
-        motion = _perturbed(motion)
+        motion = perturbed(motion)
     rows = []
     kernel = contact._stencil_rows
     monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[3])) or kernel(*a, **k))
@@ -182,7 +174,7 @@ def test_general_stencil_equals_the_brute_force_accumulation(tmp_path, monkeypat
     cell = _cell(tmp_path, part, direction, process)
     grid = surface_grid(cell)
     model = ContactModel.from_cell(cell)
-    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
+    motion = perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
     seen, rows = [], []
     general, kernel = contact._stencil_nodes, contact._stencil_rows
     monkeypatch.setattr(contact, "_stencil_nodes", lambda *a, **k: seen.append(len(a[1])) or general(*a, **k))
@@ -200,7 +192,7 @@ def test_the_brute_force_reference_sees_a_wrong_kernel(tmp_path, monkeypatch, pa
     cell = _cell(tmp_path, part, "x")
     grid = surface_grid(cell)
     model = ContactModel.from_cell(cell)
-    motion = _perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
+    motion = perturbed(ToolMotion.from_toolpath(build_toolpath(cell)))
     moved = replace(motion, positions=motion.positions + grid.ta[0, 0] * grid.spacing)
     cm = contact_map(moved, grid, cell.tool, model)
     removal = _brute_force(motion, grid, cell.tool, model)[0]
@@ -228,7 +220,7 @@ def test_pattern_coordinates_equal_a_fully_iterated_projection(tmp_path):
     along a curved carrier (round the cylinder: one Newton step is not enough)."""
     cell = _cell(tmp_path, "cylinder", "y")
     tp = build_toolpath(cell)
-    motion = _perturbed(ToolMotion.from_toolpath(tp), seed=3)
+    motion = perturbed(ToolMotion.from_toolpath(tp), seed=3)
     co = pattern_coordinates(motion, tp.geometries)
     for g in tp.geometries:
         sel = co.pass_index == g.index
@@ -251,7 +243,7 @@ def test_periodic_coverage_cdf_equals_the_unfolded_histogram(tmp_path):
     the per-pass histogram over the whole steady range, then summed feed by feed."""
     cell = _cell(tmp_path, "plate", "x")
     tp = build_toolpath(cell)
-    motion = _perturbed(ToolMotion.from_toolpath(tp), seed=4)
+    motion = perturbed(ToolMotion.from_toolpath(tp), seed=4)
     co = pattern_coordinates(motion, tp.geometries)
     kin = kinematic_densities(co, tp.geometries, cell.process.loop_time)
     R, a = cell.pattern.R, cell.pattern.a
