@@ -255,12 +255,11 @@ class Plan:
     @cached_property
     def analysis(self) -> Analysis:
         """Wear, covering and removal of what the robot delivers (:mod:`robotpolish.analysis`)."""
-        if self._ideal is None:
-            a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion)
-            return a
-        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion, False)
-        ideal, self.stage_seconds[_FILE_TASKS["ideal"]] = self._ideal.result()
-        return with_ideal(a, ideal)
+        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion, self._ideal is None)
+        if self._ideal is not None:  # the ideal map computed beside the IK
+            ideal, self.stage_seconds[_FILE_TASKS["ideal"]] = self._ideal.result()
+            a = with_ideal(a, ideal)
+        return a
 
     @cached_property
     def programs(self) -> dict[str, ProgramCheck]:
@@ -475,7 +474,7 @@ class Plan:
                     del tasks[k]
                 tasks["drawn"] = Task(lambda: _drawn(m, ideal))
             written: list[Path] = []
-            parts: dict = {k: known[k][0] for k in ("ideal",) if k in known and "analysis" not in known}
+            parts: dict = {}
             n_done = [0]
 
             def done(name, value):
