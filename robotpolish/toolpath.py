@@ -120,14 +120,14 @@ class PassGeometry:
         return float(at.max()) if at.size else 0.0
 
     @property
-    def corner_widths(self):
-        """What the pattern is evaluated with: ``corners`` if set, else ``corner`` [loops]."""
+    def blends(self):
+        """The blend half-widths the pattern is evaluated with: ``corners`` if set, else ``corner`` [loops]."""
         return self.corner if self.corners is None else self.corners
 
     def evaluate(self, u) -> dict:
         """All toolpath quantities at ``u`` [loops] (vectorised), world frame."""
         u = np.asarray(u, dtype=float)
-        U1, U2 = pattern_uv(self.kind, u, self.R, self.a, self.corner_widths)
+        U1, U2 = pattern_uv(self.kind, u, self.R, self.a, self.blends)
         s = self.s0 + U1 * (self.pitch / self.a)
         p, _, v, n = self.carrier.evaluate(s)
         if not isinstance(self.surface, Mesh):
