@@ -27,6 +27,26 @@ def _without_command(text: str) -> str:
     return "\n".join(line for line in text.splitlines() if "robotpolish" not in line or "cell:" in line)
 
 
+_NUMBER = re.compile(r"-?\d+\.(\d+)")
+
+
+def _first_difference(a: str, b: str) -> str | None:
+    """The first line where two program texts differ by more than one unit of a number's last printed
+    digit (the serial and forked runs may differ by rounding noise, which flips -0.00000 and the like)."""
+    la, lb = a.splitlines(), b.splitlines()
+    if len(la) != len(lb):
+        return f"{len(la)} lines against {len(lb)}"
+    for k, (x, y) in enumerate(zip(la, lb)):
+        if x == y:
+            continue
+        if _NUMBER.sub("#", x) != _NUMBER.sub("#", y):
+            return f"line {k + 1}: {x!r} against {y!r}"
+        for m, n in zip(_NUMBER.finditer(x), _NUMBER.finditer(y)):
+            if abs(float(m[0]) - float(n[0])) > 1.01 * 10.0 ** -len(m[1]):
+                return f"line {k + 1}: {m[0]} against {n[0]} in {x!r}"
+    return None
+
+
 @pytest.fixture(scope="module")
 def knee_both(tmp_path_factory):
     root = tmp_path_factory.mktemp("api")
@@ -60,7 +80,7 @@ def test_notebook_script_writes_what_the_cli_writes(knee_both):
         elif name == "view.html":  # the meshcat scene's object ids are random
             assert a.stat().st_size == pytest.approx(b.stat().st_size, rel=1e-3)
         else:
-            assert _without_command(a.read_text()) == _without_command(b.read_text()), name
+            assert _first_difference(_without_command(a.read_text()), _without_command(b.read_text())) is None, name
 
 
 def test_plan_values_are_the_stage_values(knee_both):
@@ -118,3 +138,12 @@ def test_compare_over_loop_times_tabulates_the_tradeoff(tmp_path):
     names = {p.name for p in c.write(tmp_path / "cmp")}
     assert {"compare.txt", "compare.json", "compare.png", "compare-tradeoff.png"} <= names
     assert "spade 1 s" in (tmp_path / "cmp" / "compare.txt").read_text()
+
+
+def test_the_text_comparison_sees_a_changed_digit():
+    a = "G1 X1.0000 Y-0.00000\nM30"
+    assert _first_difference(a, "G1 X1.0000 Y0.00000\nM30") is None
+    assert _first_difference(a, "G1 X1.0001 Y0.00000\nM30") is None
+    assert "1.0003" in _first_difference(a, "G1 X1.0003 Y0.00000\nM30")
+    assert _first_difference(a, "G0 X1.0000 Y-0.00000\nM30").startswith("line 1")
+    assert _first_difference(a, a + "\nM2") == "2 lines against 3"

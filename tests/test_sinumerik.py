@@ -52,7 +52,9 @@ def test_840d_reproduces_toolpath(tmp_path, cell_file, cell_name, pattern):
     path = cell_file({"export.formats": ["sinumerik"], "pattern.type": pattern}, base=cell_name)
     out = tmp_path / "out"
     assert main(["toolpath", str(path), "-o", str(out)]) == 0
-    passes = parse_840d((out / "program.mpf").read_text())
+    text = (out / "program.mpf").read_text()
+    assert not re.search(r"-0\.0+(?![0-9])", text)  # rounding noise prints as 0, not -0
+    passes = parse_840d(text)
     cell = load_cell(path)
     geoms = pass_geometries(cell)
     assert len(passes) == len(geoms)

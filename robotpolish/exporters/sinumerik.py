@@ -144,10 +144,11 @@ def write_program(path: Path, geoms, cell, header_lines: list[str], samples_per_
         out.append(f"G0 {_xyz(above)} {_ori(axes[0])}")
         out.append(f"G1 {_xyz(start)} {_ori(axes[0])} F{max(feed.mean(), 1.0):.1f}")
         out.append("POLY")
-        ends = a.sum(axis=1)  # f(1): every block ends where the next starts
+        ends = _printed(a.sum(axis=1), 4)  # f(1): every block ends where the next starts
+        c = _printed(a, 5)
         for b in range(len(a)):
-            po = " ".join(f"PO[{ax}]=({ends[b, k]:.4f},{a[b, 2, k]:.5f},{a[b, 3, k]:.5f},{a[b, 4, k]:.5f},"
-                          f"{a[b, 5, k]:.5f})" for k, ax in enumerate("XYZ"))
+            po = " ".join(f"PO[{ax}]=({ends[b, k]:.4f},{c[b, 2, k]:.5f},{c[b, 3, k]:.5f},{c[b, 4, k]:.5f},"
+                          f"{c[b, 5, k]:.5f})" for k, ax in enumerate("XYZ"))
             out.append(f"{po} {_ori(axes[b + 1])} PL=1 F{feed[b]:.1f}")
         nblocks += len(a)
         end = ends[-1]
@@ -180,9 +181,17 @@ def export(toolpath, cell, info: ProgramInfo, out_dir: Path) -> list[Path]:
     return [path]
 
 
+def _printed(x, digits: int) -> np.ndarray:
+    """``x`` rounded to ``digits`` decimals, with no negative zero: a coefficient that is zero
+    up to rounding noise prints ``0.00000``, whatever the sign of the noise."""
+    return np.round(x, digits) + 0.0
+
+
 def _xyz(p):
+    p = _printed(p, 4)
     return f"X{p[0]:.4f} Y{p[1]:.4f} Z{p[2]:.4f}"
 
 
 def _ori(v):
+    v = _printed(v, 6)
     return f"A3={v[0]:.6f} B3={v[1]:.6f} C3={v[2]:.6f}"
