@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import (
+    Advice,
     Analysis,
     ToolMotion,
-    advice,
+    advise,
     analyse,
     analysis_row,
     compare_table,
@@ -40,7 +41,7 @@ from .cell import load_cell as _load_cell
 from .checks import Verification, verify
 from .errors import CellError, ExportError
 from .executors import SerialExecutor, Task, run_graph
-from .exporters import EXPORTERS, ProgramInfo, export_program, export_toolpath
+from .exporters import EXPORTERS, ProgramInfo, export_program, export_toolpath, loop_time_cap
 from .exporters._common import check_language, write_all
 from .exporters.joint_csv import csv_text, json_text
 from .figures import Figure, analysis_figures, compare_figure, joint_figures, sweep_figure
@@ -316,7 +317,7 @@ class Plan:
                      "loops": sum(p.loops for p in tp.passes)},
             "checks": checks,
             "metrics": metrics,
-            "advice": advice(self.analysis, m.cell, timing=m.program.metrics, corner=m.corner),
+            "advice": [a.text for a in self.advise()],
             "corner_rounding": m.corner,
             "search": list(m.search),
             "programs": self.programs,
@@ -324,6 +325,15 @@ class Plan:
             "timing": timing,
             "stage_seconds": self.stage_seconds,
         }
+
+    def advise(self) -> list[Advice]:
+        """The advice of the plan's figures (:func:`~robotpolish.analysis.advise`), each with the
+        cell change that fixes it; a longer loop time only as far as the passes still fit the
+        program formats' pieces."""
+        m = self.motion
+        cap = loop_time_cap(m.cell.export.formats, m.cell_model.robot, m.cell.export.sample_time,
+                            max((p.loops for p in m.toolpath.passes), default=0))
+        return advise(self.analysis, m.cell, timing=m.program.metrics, corner=m.corner, loop_time_cap=cap)
 
     def compute(self, *names: str, progress=None) -> None:
         """Compute ``verification``, ``analysis`` and/or ``programs`` now, side by side on the executor."""

@@ -11,11 +11,12 @@ import pytest
 from conftest import CELLS
 
 import robotpolish as rp
-from robotpolish.analysis import ContactModel, ToolMotion, advise, analyse, contact_map, surface_grid, triangular_feeds
+from robotpolish.analysis import ContactModel, ToolMotion, analyse, contact_map, surface_grid, triangular_feeds
 from robotpolish.analysis.densities import ideal_outer_share, periodic_cv
 from robotpolish.analysis.summary import COVERING_CV_LIMIT
 from robotpolish.cell import load_cell
 from robotpolish.corners import corner_loop_times
+from robotpolish.exporters import loop_time_cap, rapid
 from robotpolish.model import build_cell_model
 from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
 from robotpolish.timing import max_uniform_rate, pass_spline
@@ -194,7 +195,7 @@ def test_each_corner_gets_the_rounding_it_needs(plate_plan):
 def test_following_the_advice_improves_its_figure(plate_plan):
     """Each advice line with a change, applied to the plate and planned again, improves its figure."""
     cell, p, _ = plate_plan
-    adv = [a for a in advise(p.analysis, cell, p.program.metrics, p.motion.corner) if a.changes]
+    adv = [a for a in p.advise() if a.changes]
     assert adv, "the plate at loop time 0.5 s has advice (the corner rounding's gap to the paper)"
     for a in adv:
         again = rp.plan(load_cell(CELLS / "plate.yaml", {**PHYS, **a.changes}))
@@ -212,7 +213,7 @@ def test_every_advice_line_improves_its_figure_on_every_example_cell(name):
     improves the figure it names (plate-coarse-spade.yaml is the cell where the covering advice fires)."""
     cell = load_cell(CELLS / name)
     p = rp.plan(cell)
-    adv = [a for a in advise(p.analysis, cell, p.program.metrics, p.motion.corner) if a.changes]
+    adv = [a for a in p.advise() if a.changes]
     if name == "plate-coarse-spade.yaml":
         assert [a.changes for a in adv if a.figure == "removal_along_cv"] == [{"pattern.type": "triangular",
                                                                                 "pattern.a": 16.0}]
@@ -220,6 +221,7 @@ def test_every_advice_line_improves_its_figure_on_every_example_cell(name):
         again = rp.plan(load_cell(CELLS / name, a.changes))
         before, after = p.analysis.metrics[a.figure], again.analysis.metrics[a.figure]
         assert (after < before) if a.better == "lower" else (after > before), (a.text, before, after)
+        assert again.report["metrics"]  # the advised cell still exports: its programs hold every pass
         if a.figure == "removal_along_cv":  # the covering advice converges: within the limit at once
             assert after < COVERING_CV_LIMIT < before
 
@@ -231,3 +233,18 @@ def test_per_pass_corner_widths_of_any_lengths():
     widths = [np.zeros(5 + 7 * k) for k in range(n)]
     a, b = build_toolpath(cell, corner=widths), build_toolpath(cell, corner=0.0)
     assert all(np.array_equal(p.positions, q.positions) for p, q in zip(a.passes, b.passes))
+
+
+def test_loop_time_advice_stops_where_a_pass_outgrows_the_program_piece(tmp_path):
+    """plate-irb4600 (RAPID, 8 ms): sharp corners would need ~1.2 s per loop, but a pass of that length
+    needs more than one RAPID piece of 5000 steps. The advice says so and names no change; at the cap
+    itself the RAPID program is written."""
+    p = rp.plan(CELLS / "plate-irb4600.yaml")
+    loops = max(q.loops for q in p.toolpath.passes)
+    cap, fmt = loop_time_cap(p.cell.export.formats, p.cell_model.robot, p.cell.export.sample_time, loops)
+    assert fmt == "rapid" and cap == pytest.approx((rapid.MAX_STEPS - 2) * 0.008 / loops)
+    assert loop_time_cap(["csv", "urscript", "krl"], p.cell_model.robot, 0.008, loops) is None
+    long = [a for a in p.advise() if "sharp corners hold" in a.text]
+    assert long and all(not a.changes and "rapid program piece" in a.text for a in long)
+    at_cap = rp.plan(load_cell(CELLS / "plate-irb4600.yaml", {"process.loop_time": np.floor(cap * 1e3) / 1e3}))
+    assert at_cap.ok and (tmp_path / "program.mod") in at_cap.export(tmp_path)

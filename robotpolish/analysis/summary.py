@@ -252,10 +252,10 @@ class Advice:
         return self.text
 
 
-def advice(analysis: Analysis, cell, timing: dict | None = None, corner=None) -> list[str]:
+def advice(analysis: Analysis, cell, timing: dict | None = None, corner=None, loop_time_cap=None) -> list[str]:
     """One-line findings where the figures show a problem, each with its number and a remedy
     (the lines of :func:`advise`)."""
-    return [a.text for a in advise(analysis, cell, timing, corner)]
+    return [a.text for a in advise(analysis, cell, timing, corner, loop_time_cap)]
 
 
 def triangular_feeds(R: float, a: float, spread: float = 0.5) -> list[float]:
@@ -278,7 +278,8 @@ def _stripe_ratio_of(profile: np.ndarray, step: float, h: float, n: int) -> floa
     return _stripe_ratio(tot[c:c + (n - 1) * k + 1])
 
 
-def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) -> list[Advice]:
+def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
+           loop_time_cap: tuple[float, str] | None = None) -> list[Advice]:
     """Findings as :class:`Advice`, in the order of the issue's figures: covering (on the contact
     model's removal map, footprint included), stripes (with a step-over that meets the limit), tool
     wear (the contact model's tool-wear profile over the part of the tool that touches), the gap to
@@ -290,6 +291,9 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) ->
             ``min_feasible_loop_time_s``.
         corner: optional :class:`~robotpolish.corners.CornerRounding` of the plan (for the loop time at
             which sharp corners hold); else it is estimated from the rounding.
+        loop_time_cap: optional ``(seconds, format)``: the longest loop time at which every pass still
+            fits one piece of that program format (:func:`robotpolish.exporters.loop_time_cap`). A
+            longer loop time is then advised without a change: the passes must be shortened first.
     """
     m = analysis.metrics
     out: list[Advice] = []
@@ -353,9 +357,9 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) ->
                               {"pattern.type": "spade"}))
         elif delta > 0:
             t_sharp = _sharp_loop_time(corner, T, delta, cell)
+            more, ch = _longer_loop(t_sharp * 1.02, loop_time_cap)
             out.append(Advice(txt + f"; the corner rounding makes the stroke dwell at its ends: sharp corners hold "
-                              f"from a loop time of {t_sharp:.2f} s", w_key, "lower",
-                              {"process.loop_time": round(t_sharp * 1.02, 3)}))
+                              f"from a loop time of {t_sharp:.2f} s{more}", w_key, "lower", ch))
 
     # the paper's ideal: time at the stroke ends
     outer, outer_i = m.get("wear_outer_share", np.nan), m.get("wear_outer_share_ideal", np.nan)
@@ -364,10 +368,10 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) ->
         lo, hi = getattr(corner, "radius_min_m", None), getattr(corner, "radius_m", None)
         size = (f"{lo * 1e3:.2f}–{hi * 1e3:.2f} mm per corner, {_radius(R, delta) * 1e3:.2f} mm on average"
                 if lo is not None and hi is not None and hi > lo else f"{_radius(R, delta) * 1e3:.2f} mm")
+        more, ch = _longer_loop(t_sharp * 1.02, loop_time_cap)
         out.append(Advice(f"the corner rounding ({size}) spends {outer:.2f} of the polishing "
                           f"time in the outer 10 % of the stroke (ideal {outer_i:.2f}); sharp corners hold from a "
-                          f"loop time of {t_sharp:.2f} s", "wear_outer_share", "lower",
-                          {"process.loop_time": round(t_sharp * 1.02, 3)}))
+                          f"loop time of {t_sharp:.2f} s{more}", "wear_outer_share", "lower", ch))
 
     err = m.get("wear_error", 0.0)
     if np.isfinite(err) and err > 2 * IDEAL_TOLERANCE:
@@ -387,10 +391,19 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None) ->
                 s += f" over {share * 100:.1f} % of the polishing time"
             ch = {}
             if tmin is not None and np.isfinite(tmin):
-                s += f"; the robot holds the rate from a loop time of {tmin:.3f} s"
-                ch = {"process.loop_time": round(float(tmin) * 1.02, 3)}
+                more, ch = _longer_loop(float(tmin) * 1.02, loop_time_cap)
+                s += f"; the robot holds the rate from a loop time of {tmin:.3f} s{more}"
             out.append(Advice(s, "time_proportionality_error", "lower", ch))
     return out
+
+
+def _longer_loop(T: float, cap: tuple[float, str] | None) -> tuple[str, dict]:
+    """(text to add, cell change) for advising the loop time ``T`` [s]: the change, unless a pass
+    would then no longer fit one piece of a program format (``cap``: its longest loop time)."""
+    if cap is None or T <= cap[0]:
+        return "", {"process.loop_time": round(T, 3)}
+    return (f"; but beyond {cap[0]:.3f} s the longest pass no longer fits one {cap[1]} program piece "
+            f"(a pass is never split): shorten the passes first"), {}
 
 
 def _radius(R: float, delta: float) -> float:

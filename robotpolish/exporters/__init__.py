@@ -57,6 +57,10 @@ class Exporter:
             toolpath exporter ``write(toolpath, cell, info, out_dir) -> list[Path]``.
         description: one line for ``--help`` and error messages.
         source: ``trajectory`` (a robot program) or ``toolpath`` (the 5-axis toolpath).
+        samples: ``samples(trajectory, robot)``: the program's samples on the controller's clock.
+        predictor: the controller model (:mod:`.controller`), or None.
+        longest_pass: ``longest_pass(robot, sample_time) -> seconds``: the longest polishing pass
+            one program piece holds (a pass is never split), or None when any pass fits.
     """
 
     name: str
@@ -66,6 +70,7 @@ class Exporter:
     source: str = "trajectory"
     samples: Callable[..., Trajectory] | None = None
     predictor: Callable[..., ControllerPrediction] | None = None
+    longest_pass: Callable[[RobotDefinition, float], float] | None = None
 
     def export(self, trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
                out_dir: Path, **options) -> list[Path]:
@@ -102,10 +107,10 @@ EXPORTERS: dict[str, Exporter] = {
                  krl.samples, krl.predict),
         Exporter("rapid", rapid.LANGUAGE, rapid.export,
                  "ABB RAPID module, jointtarget arrays and MoveAbsJ \\T", "trajectory",
-                 rapid.samples, rapid.predict),
+                 rapid.samples, rapid.predict, rapid.longest_pass),
         Exporter("fanuc", fanuc.LANGUAGE, fanuc.export,
                  "Fanuc TP .ls, timed joint moves J P[i] <ms>msec CNT100", "trajectory",
-                 fanuc.samples, fanuc.predict),
+                 fanuc.samples, fanuc.predict, fanuc.longest_pass),
         Exporter("sinumerik", sinumerik.LANGUAGE, sinumerik.export,
                  "Sinumerik 840D part program, POLY blocks with TRAORI, for a 5-axis machine", "toolpath"),
     )
@@ -134,6 +139,15 @@ def export_toolpath(fmt: str, toolpath, cell, info: ProgramInfo, out_dir: Path) 
         raise ExportError(f"unknown toolpath format {fmt!r}; expected one of: "
                           f"{', '.join(n for n, e in EXPORTERS.items() if e.source == 'toolpath')}")
     return exporter.write(toolpath, cell, info, Path(out_dir))
+
+
+def loop_time_cap(formats, robot: RobotDefinition, sample_time: float, loops: int) -> tuple[float, str] | None:
+    """The longest loop time [s] at which a pass of ``loops`` loops (the longest pass) fits one
+    piece of each program format of ``formats`` at the export ``sample_time`` [s], and the format
+    that sets it; None when no format limits a pass. A pass lasts ``loops * loop_time``."""
+    caps = [(e.longest_pass(robot, sample_time) / loops, f) for f in formats
+            if (e := EXPORTERS.get(f)) is not None and e.longest_pass is not None and loops > 0]
+    return min(caps) if caps else None
 
 
 def predict_program(fmt: str, trajectory: Trajectory, robot: RobotDefinition, tcp_poses,

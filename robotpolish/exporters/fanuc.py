@@ -106,6 +106,16 @@ def samples(trajectory: Trajectory, robot: RobotDefinition) -> Trajectory:
     return on_clock(trajectory, clock_step(robot, trajectory.sample_time, "fanuc"))
 
 
+#: lines of a TP program kept for its header comments, start move and CALL when sizing a pass
+HEADER_ALLOWANCE = 100
+
+
+def longest_pass(robot: RobotDefinition, sample_time: float) -> float:
+    """The longest polishing pass [s] one TP program holds at the export sample time [s] (a pass
+    is never split): ``MAX_LINES`` less :data:`HEADER_ALLOWANCE` motion lines."""
+    return (MAX_LINES - HEADER_ALLOWANCE) * clock_step(robot, sample_time, "fanuc")
+
+
 def predict(trajectory: Trajectory, robot: RobotDefinition, tcp_poses, tolerance: float = TOLERANCE):
     """:class:`~.controller.ControllerPrediction` of CNT100 joint moves over this program's points."""
     sent = samples(trajectory, robot)

@@ -111,6 +111,12 @@ def samples(trajectory: Trajectory, robot: RobotDefinition) -> Trajectory:
     return on_clock(trajectory, clock_step(robot, trajectory.sample_time, "rapid"))
 
 
+def longest_pass(robot: RobotDefinition, sample_time: float) -> float:
+    """The longest polishing pass [s] one piece holds at the export sample time [s] (a pass is
+    never split): ``MAX_STEPS`` steps, less the two the link moves around it need at least."""
+    return (MAX_STEPS - 2) * clock_step(robot, sample_time, "rapid")
+
+
 def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
                   max_steps: int = MAX_STEPS) -> dict[str, str]:
     """``{file name: text}`` of every module, the main module first."""
