@@ -49,7 +49,7 @@ from .model import CellModel, build_cell_model, home_check
 from .outputs import output_dir, toolpath_csv_text
 from .planner import Motion, alternatives, plan_motion, retime, screen_motion, via_points
 from .report import write_report
-from .view import open_viewer, view_html
+from .view import geometry_commands, open_viewer, view_html
 
 __all__ = ["Plan", "Comparison", "load_cell", "plan", "compare"]
 
@@ -182,23 +182,28 @@ def _program_checks(motion: Motion) -> dict[str, ProgramCheck]:
     return out
 
 
-def _views(motion: Motion) -> tuple[list[Figure], str, str]:
-    """The joint and rate figures, toolpath.csv and joints.csv (written whatever the checks say)."""
-    figs = joint_figures(motion.trajectory, _limits(motion), motion.cell.process.loop_time)
-    return figs, toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
+def _joint_figures(motion: Motion) -> list[Figure]:
+    """The joint and rate figures of the trajectory."""
+    return joint_figures(motion.trajectory, _limits(motion), motion.cell.process.loop_time)
+
+
+def _tables(motion: Motion) -> tuple[str, str]:
+    """The texts of toolpath.csv and joints.csv (written whatever the checks say)."""
+    return toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
 
 
 def _drawn(motion: Motion, ideal) -> tuple:
-    """The analysis (with ``ideal`` beside it) and its figures, in one process:
-    ``((analysis, figures), seconds of each)``."""
+    """The analysis (with ``ideal`` beside it), its figures and the joint figures, in one process
+    (matplotlib is imported once): ``((analysis, analysis figures, joint figures), seconds of each)``."""
     a, t_a = _timed(_analyse, motion, False)
     a = with_ideal(a, ideal)
     figs, t_f = _timed(analysis_figures, a)
-    return (a, figs), {"analysis": t_a, "analysis_figures": t_f}
+    joints, t_j = _timed(_joint_figures, motion)
+    return (a, figs, joints), {"analysis": t_a, "analysis_figures": t_f, "joint_figures": t_j}
 
 
-def _view_page(motion: Motion, verification: Verification) -> str:
-    return view_html(motion.cell_model, motion.trajectory, motion.toolpath,
+def _view_page(motion: Motion, verification: Verification, geometry: list[dict] | None = None) -> str:
+    return view_html(motion.cell_model, motion.trajectory, motion.toolpath, geometry=geometry,
                      markers=_markers(motion, verification), title=f"robotpolish: {motion.cell.name}")
 
 
@@ -207,8 +212,8 @@ _STATE_TASKS = {"verification": "checks", "analysis": "analysis", "programs": "p
 #: what computes each of them from the motion
 _STATE_FUNCTIONS = {"verification": _verify, "analysis": _analyse, "programs": _program_checks}
 #: export tasks that make files, and their stage_seconds keys
-_FILE_TASKS = {"views": "joint_figures", "view": "view", "analysis_figures": "analysis_figures",
-               "ideal": "ideal_contact_map"}
+_FILE_TASKS = {"joint_figures": "joint_figures", "tables": "tables", "view": "view",
+               "analysis_figures": "analysis_figures", "ideal": "ideal_contact_map", "scene": "scene"}
 
 
 class Plan:
@@ -224,10 +229,12 @@ class Plan:
         stage_seconds: wall time per stage [s], growing as stages run.
     """
 
-    def __init__(self, motion: Motion, executor=None, ideal=None):
+    def __init__(self, motion: Motion, executor=None, early: dict | None = None):
         self.motion = motion
         self.executor = executor if executor is not None else SerialExecutor()
-        self._ideal = ideal  # a call of (the ideal motion's contact map, seconds), started with the plan
+        # calls started with the plan, beside the IK, each of (value, seconds): "ideal" (the ideal
+        # motion's contact map), when the executor has a second core
+        self._early = dict(early or {})
         self.stage_seconds = motion.stage_seconds
         self._figures: dict[str, list[Figure]] = {}
         self._t0 = time.perf_counter() - sum(motion.stage_seconds.values())
@@ -256,9 +263,10 @@ class Plan:
     @cached_property
     def analysis(self) -> Analysis:
         """Wear, covering and removal of what the robot delivers (:mod:`robotpolish.analysis`)."""
-        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion, self._ideal is None)
-        if self._ideal is not None:  # the ideal map computed beside the IK
-            ideal, self.stage_seconds[_FILE_TASKS["ideal"]] = self._ideal.result()
+        early = self._early.get("ideal")
+        a, self.stage_seconds[_STATE_TASKS["analysis"]] = _timed(_analyse, self.motion, early is None)
+        if early is not None:  # the ideal map computed beside the IK
+            ideal, self.stage_seconds[_FILE_TASKS["ideal"]] = early.result()
             a = with_ideal(a, ideal)
         return a
 
@@ -464,9 +472,10 @@ class Plan:
                      if k in self.__dict__}
             if "analysis" in known:
                 known["ideal"] = (self.analysis.ideal, None)
-            elif self._ideal is not None:  # computed beside the IK: long done
-                known["ideal"] = self._ideal.result()
-                secs[_FILE_TASKS["ideal"]] = known["ideal"][1]
+            for name, call in self._early.items():  # computed beside the IK: long done
+                if name not in known:
+                    known[name] = call.result()
+                    secs[_FILE_TASKS[name]] = known[name][1]
             # the ideal motion's contact map depends on the cell alone: beside the realized one
             tasks = {
                 "verification": Task(lambda: _timed(_verify, m)),
@@ -475,12 +484,14 @@ class Plan:
                 "ideal": Task(lambda: _timed(ideal_contact_map, m.cell)),
                 "analysis_figures": Task(lambda a, i: _timed(analysis_figures, with_ideal(a[0], i[0])),
                                          ("analysis", "ideal")),
-                "views": Task(lambda: _timed(_views, m)),
-                "view": Task(lambda v: _timed(_view_page, m, v[0]), ("verification",)),
+                "joint_figures": Task(lambda: _timed(_joint_figures, m)),
+                "tables": Task(lambda: _timed(_tables, m)),
+                "scene": Task(lambda: _timed(geometry_commands, m.cell_model)),
+                "view": Task(lambda v, g: _timed(_view_page, m, v[0], g[0]), ("verification", "scene")),
             }
-            if "ideal" in known and "analysis" not in known:  # the analysis and its figures in one child
+            if "ideal" in known and "analysis" not in known:  # every figure in one child, beside the checks
                 ideal = known["ideal"][0]
-                for k in ("analysis", "analysis_figures"):
+                for k in ("analysis", "analysis_figures", "joint_figures"):
                     del tasks[k]
                 tasks["drawn"] = Task(lambda: _drawn(m, ideal))
             written: list[Path] = []
@@ -500,10 +511,12 @@ class Plan:
                     if len(parts) == 2:  # the realized analysis with the ideal's figures beside it
                         self.__dict__["analysis"] = with_ideal(parts["analysis"], parts["ideal"])
                 elif name == "drawn":
-                    self.__dict__["analysis"], self._figures["analysis"] = value
+                    self.__dict__["analysis"], self._figures["analysis"], self._figures["joints"] = value
                     secs.update(seconds)
-                elif name == "views":
-                    self._figures["joints"], tp_text, joints_text = value
+                elif name == "joint_figures":
+                    self._figures["joints"] = value
+                elif name == "tables":
+                    tp_text, joints_text = value
                     (tmp / "toolpath.csv").write_text(tp_text)
                     (tmp / "joints.csv").write_text(joints_text)
                 elif name == "view":
@@ -542,7 +555,7 @@ class Plan:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         if "joints" not in self._figures:
-            self._figures["joints"] = _views(self.motion)[0]
+            self._figures["joints"] = _joint_figures(self.motion)
         if "analysis" not in self._figures:
             self._figures["analysis"] = analysis_figures(self.analysis)
         return write_report(out, cell=self.cell, report=self.report, trajectory=self.trajectory,
@@ -654,7 +667,7 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         over = {k: v for k, v in (("pattern.type", pattern), ("process.loop_time", loop_time)) if v is not None}
         cell = load_cell(cell_or_path, over)
     t = time.perf_counter()
-    ideal = None
+    early = {}
     try:
         if cell_model is None:
             cell_model = build_cell_model(cell)
@@ -664,17 +677,17 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         if executor is not None and executor.workers > 1:
             # the paper's ideal motion depends on the cell alone: its contact map on the second core
             # while this one builds the toolpath and its half of the IK
-            ideal = executor.submit(_timed, ideal_contact_map, cell)
+            early = {"ideal": executor.submit(_timed, ideal_contact_map, cell)}
         motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
         motion = _search_before_failing(motion, progress, executor)
     except BaseException as exc:
-        if ideal is not None:
-            ideal.cancel()
+        for call in early.values():
+            call.cancel()
         if isinstance(exc, CellError):  # name the file and line where a stage named only the key
             raise cell.locate(exc) from None
         raise
     motion.stage_seconds["model"] = t_model
-    return Plan(motion, executor, ideal)
+    return Plan(motion, executor, early)
 
 
 @dataclass(frozen=True)

@@ -330,8 +330,30 @@ def _markers(markers) -> list[Marker]:
     return out
 
 
+def _joint_paths(model) -> dict[int, str]:
+    """The scene node of each joint of the model (what moves with it hangs there)."""
+    return {j: f"/meshcat/robot/{_safe(model.names[j])}" for j in range(1, model.njoints)}
+
+
+def geometry_commands(cell_model) -> list[dict]:
+    """The set_object and set_transform commands of every visual of the cell (robot meshes, tool,
+    workpiece, obstacles): world-fixed ones under ``/meshcat/cell``, moving ones under their joint's
+    node. Independent of the motion, and the costly part of a scene (the robot's meshes are
+    loaded here): :func:`robotpolish.plan` computes it beside the IK."""
+    model, vm = cell_model.model, cell_model.visual_model
+    joint_path = _joint_paths(model)
+    cmds = []
+    for go in vm.geometryObjects:
+        j = int(go.parentJoint)
+        path = f"{'/meshcat/cell' if j == 0 else joint_path[j]}/{_safe(go.name)}"
+        cmd = _geometry_object_command(path, go)
+        if cmd is not None:
+            cmds += [cmd, _set_transform(path, go.placement.homogeneous)]
+    return cmds
+
+
 def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = DEFAULT_FPS,
-                max_frames: int = DEFAULT_MAX_FRAMES) -> Scene:
+                max_frames: int = DEFAULT_MAX_FRAMES, geometry: list[dict] | None = None) -> Scene:
     """All the meshcat commands of the scene (see the module docstring).
 
     Args:
@@ -341,8 +363,9 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
         markers: points to mark: :class:`Marker`, ``(position, label)`` pairs or dicts with
             ``position`` (or ``point``) [m] and ``label``.
         fps: animation frame rate cap [frames/s]; max_frames: frame count cap.
+        geometry: the cell's :func:`geometry_commands`, when already made.
     """
-    model, data, vm = cell_model.model, cell_model.model.createData(), cell_model.visual_model
+    model, data = cell_model.model, cell_model.model.createData()
     scene = Scene(markers=_markers(markers), fps_cap=float(fps), max_frames=int(max_frames))
     times = frame_times(trajectory.duration, fps=fps, max_frames=max_frames) + float(trajectory.t[0])
     Q = _sample_q(trajectory, times)
@@ -355,16 +378,8 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
 
     # geometry: world-fixed under cell/, moving under robot/<joint>/
     cmds = scene.commands
-    joint_path = {j: f"/meshcat/robot/{_safe(model.names[j])}" for j in range(1, model.njoints)}
-    for go in vm.geometryObjects:
-        j = int(go.parentJoint)
-        base = "/meshcat/cell" if j == 0 else joint_path[j]
-        path = f"{base}/{_safe(go.name)}"
-        cmd = _geometry_object_command(path, go)
-        if cmd is None:
-            continue
-        cmds.append(cmd)
-        cmds.append(_set_transform(path, go.placement.homogeneous))
+    joint_path = _joint_paths(model)
+    cmds += geometry_commands(cell_model) if geometry is None else geometry
     for j, p in joint_path.items():
         cmds.append(_set_transform(p, poses[0, j]))
 
@@ -582,9 +597,10 @@ def write_view_html(path, cell_model, trajectory, toolpath, *, markers=None, max
 
 
 def view_html(cell_model, trajectory, toolpath, *, markers=None, max_frames: int = DEFAULT_MAX_FRAMES,
-              fps: float = DEFAULT_FPS, title: str | None = None) -> str:
-    """The text of :func:`write_view_html`'s page."""
-    scene = build_scene(cell_model, trajectory, toolpath, markers=markers, fps=fps, max_frames=max_frames)
+              fps: float = DEFAULT_FPS, title: str | None = None, geometry: list[dict] | None = None) -> str:
+    """The text of :func:`write_view_html`'s page (``geometry``: see :func:`build_scene`)."""
+    scene = build_scene(cell_model, trajectory, toolpath, markers=markers, fps=fps, max_frames=max_frames,
+                        geometry=geometry)
     log.info("view: %d frames at %.3g fps", scene.frames, scene.fps)
     return render_html(scene, title or f"robotpolish — {cell_model.cell.name}")
 
