@@ -205,17 +205,17 @@ def _solve_pass(
     progress_offset: int = 0,
     progress_total: int = 0,
     hint: StartHint | None = None,
+    start: tuple | None = None,
 ) -> tuple[PassJoints, StartHint | None]:
-    """:func:`solve_pass` with a start hint in and the next pass's hint out."""
+    """:func:`solve_pass` with a start hint in and the next pass's hint out (``start``: the pass's
+    :func:`_pass_start`, when already chosen)."""
     o = ik.options
     P = np.ascontiguousarray(pass_.positions, dtype=float)
     A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
     n = len(P)
-    t0 = time.perf_counter()
-    rank = dict(o.start_ranks).get(pass_.index, 0)
-    q0, x_ref, branch, next_hint, starts = choose_start_and_hint(
-        ik, pass_, q_previous, dt=dt, samples_per_loop=samples_per_loop, hint=hint, rank=rank
-    )
+    if start is None:
+        start = _pass_start(ik, pass_, q_previous, dt, samples_per_loop, hint)
+    (q0, x_ref, branch, next_hint, starts), start_time = start
     chosen = [r for r in starts if r["chosen"]]
     clearance = chosen[0]["clearance_mm"] / 1e3 if chosen and chosen[0]["clearance_mm"] is not None else math.inf
     t1 = time.perf_counter()
@@ -247,7 +247,7 @@ def _solve_pass(
         iterations=iterations,
         solve_time=(t2 - t1) + (t4 - t3),
         check_time=(t3 - t2) + (t5 - t4),
-        start_time=t1 - t0,
+        start_time=start_time,
         starts=starts,
         clearance=clearance,
         **figs,
@@ -257,6 +257,16 @@ def _solve_pass(
         pass_.index, n, 1e6 * pj.solve_time / max(n, 1), miss.size, pe.max(), math.degrees(ae.max()), len(pj.events),
     )
     return pj, next_hint
+
+
+def _pass_start(ik: CellIK, pass_, q_previous, dt: float, samples_per_loop: int, hint: StartHint | None):
+    """The pass's start (:func:`~robotpolish.ik.start.choose_start_and_hint`, at the rank
+    ``IKOptions.start_ranks`` asks for) and the seconds it took."""
+    t = time.perf_counter()
+    rank = dict(ik.options.start_ranks).get(pass_.index, 0)
+    start = choose_start_and_hint(ik, pass_, q_previous, dt=dt, samples_per_loop=samples_per_loop, hint=hint,
+                                  rank=rank)
+    return start, time.perf_counter() - t
 
 
 #: waypoints from which :func:`solve_toolpath` solves the toolpath in two halves, one per core
@@ -332,10 +342,12 @@ def solve_toolpath(
     if split:
         # two halves: the second starts as if it came from the first pass's start, with the first
         # pass's start as its hint (the passes of a raster are alike)
+        # (the second half needs only the first pass's start: it starts before the first pass is followed)
         m = (len(all_passes) + 1) // 2
-        first, hint = _solve_pass(ik, all_passes[0], dt=dt, samples_per_loop=spl, q_previous=q_prev)
-        second = (ik, all_passes[m:], dt, spl, first.q[0], hint)
+        start = _pass_start(ik, all_passes[0], q_prev, dt, spl, None)
+        second = (ik, all_passes[m:], dt, spl, start[0][0], start[0][3])
         call = executor.submit(_solve_passes, *second) if executor is not None and executor.workers > 1 else None
+        first, hint = _solve_pass(ik, all_passes[0], dt=dt, samples_per_loop=spl, q_previous=q_prev, start=start)
         head = [first] + _solve_passes(ik, all_passes[1:m], dt, spl, first.q[-1], hint, progress,
                                        len(all_passes[0]), total)
         passes = head + (call.result() if call is not None else _solve_passes(*second))
