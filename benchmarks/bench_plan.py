@@ -126,8 +126,7 @@ def main(argv=None):
     print(f"{'stage':<16} {'seconds':>9} {'us/pose':>9}")
     child = "own time in a forked child, side by side"
     beside = {"checks": child, "analysis": child, "analysis_figures": child,
-              "joint_figures": child + " (with the analysis)",
-              "tables": child + " (the CSVs)", "scene": child + " (the view's meshes)",
+              "joint_figures": child + " (+ CSVs)", "scene": child + " (the view's meshes)",
               "view": child + ", after the checks", "exports": "programs, here, once the checks pass",
               "html": "report.html, here, last", "outputs": "wall: everything after the timing"}
     for k, v in stages.items():

@@ -187,19 +187,19 @@ def _joint_figures(motion: Motion) -> list[Figure]:
     return joint_figures(motion.trajectory, _limits(motion), motion.cell.process.loop_time)
 
 
-def _tables(motion: Motion) -> tuple[str, str]:
-    """The texts of toolpath.csv and joints.csv (written whatever the checks say)."""
-    return toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
+def _views(motion: Motion) -> tuple[list[Figure], str, str]:
+    """The joint and rate figures, and the texts of toolpath.csv and joints.csv (written whatever
+    the checks say)."""
+    return _joint_figures(motion), toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
 
 
 def _drawn(motion: Motion, ideal) -> tuple:
-    """The analysis (with ``ideal`` beside it), its figures and the joint figures, in one process
-    (matplotlib is imported once): ``((analysis, analysis figures, joint figures), seconds of each)``."""
+    """The analysis (with ``ideal`` beside it) and its figures, in one process:
+    ``((analysis, figures), seconds of each)``."""
     a, t_a = _timed(_analyse, motion, False)
     a = with_ideal(a, ideal)
     figs, t_f = _timed(analysis_figures, a)
-    joints, t_j = _timed(_joint_figures, motion)
-    return (a, figs, joints), {"analysis": t_a, "analysis_figures": t_f, "joint_figures": t_j}
+    return (a, figs), {"analysis": t_a, "analysis_figures": t_f}
 
 
 def _view_page(motion: Motion, verification: Verification, geometry: list[dict] | None = None) -> str:
@@ -212,8 +212,8 @@ _STATE_TASKS = {"verification": "checks", "analysis": "analysis", "programs": "p
 #: what computes each of them from the motion
 _STATE_FUNCTIONS = {"verification": _verify, "analysis": _analyse, "programs": _program_checks}
 #: export tasks that make files, and their stage_seconds keys
-_FILE_TASKS = {"joint_figures": "joint_figures", "tables": "tables", "view": "view",
-               "analysis_figures": "analysis_figures", "ideal": "ideal_contact_map", "scene": "scene"}
+_FILE_TASKS = {"views": "joint_figures", "view": "view", "analysis_figures": "analysis_figures",
+               "ideal": "ideal_contact_map", "scene": "scene"}
 
 
 class Plan:
@@ -484,14 +484,13 @@ class Plan:
                 "ideal": Task(lambda: _timed(ideal_contact_map, m.cell)),
                 "analysis_figures": Task(lambda a, i: _timed(analysis_figures, with_ideal(a[0], i[0])),
                                          ("analysis", "ideal")),
-                "joint_figures": Task(lambda: _timed(_joint_figures, m)),
-                "tables": Task(lambda: _timed(_tables, m)),
+                "views": Task(lambda: _timed(_views, m)),
                 "scene": Task(lambda: _timed(geometry_commands, m.cell_model)),
                 "view": Task(lambda v, g: _timed(_view_page, m, v[0], g[0]), ("verification", "scene")),
             }
-            if "ideal" in known and "analysis" not in known:  # every figure in one child, beside the checks
+            if "ideal" in known and "analysis" not in known:  # the analysis and its figures in one child
                 ideal = known["ideal"][0]
-                for k in ("analysis", "analysis_figures", "joint_figures"):
+                for k in ("analysis", "analysis_figures"):
                     del tasks[k]
                 tasks["drawn"] = Task(lambda: _drawn(m, ideal))
             written: list[Path] = []
@@ -511,12 +510,10 @@ class Plan:
                     if len(parts) == 2:  # the realized analysis with the ideal's figures beside it
                         self.__dict__["analysis"] = with_ideal(parts["analysis"], parts["ideal"])
                 elif name == "drawn":
-                    self.__dict__["analysis"], self._figures["analysis"], self._figures["joints"] = value
+                    self.__dict__["analysis"], self._figures["analysis"] = value
                     secs.update(seconds)
-                elif name == "joint_figures":
-                    self._figures["joints"] = value
-                elif name == "tables":
-                    tp_text, joints_text = value
+                elif name == "views":
+                    self._figures["joints"], tp_text, joints_text = value
                     (tmp / "toolpath.csv").write_text(tp_text)
                     (tmp / "joints.csv").write_text(joints_text)
                 elif name == "view":
