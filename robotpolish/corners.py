@@ -175,7 +175,8 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
     Args:
         solve: ``solve(corner, only=None, previous=None) -> (toolpath, joint_path)``: ``corner``
             a half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.patterns.tri`);
-            ``only``: the pass indices to solve again, the others taken from ``previous``.
+            ``previous``: a ``(toolpath, joint_path)`` of the same passes to solve again from (every
+            pass, or those of ``only``; the others are taken from it).
         limits: the :class:`~robotpolish.timing.JointLimits` the rate must hold.
         probe: ``probe(geometry, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
             ``u0..u1`` [loops] of a pass geometry (the sharp one, given one blend half-width for
@@ -235,7 +236,7 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
                for i, q in quarters.items()}
     if sharp.holds:  # every corner: the blend of one sample
         d = {i: d_floor[i] for i in geoms}
-        tp, jp = solve(widths_of(d))
+        tp, jp = solve(widths_of(d), previous=(tp, jp))
         at = np.concatenate([d[i] for i in sorted(d)])
         return tp, jp, CornerRounding("automatic", corner_radius(R, float(at.max())), float(at.max()), rate_of(jp),
                                       sharp, (len(geoms),), float(at.min()), corner_radius(R, float(at.min())), 1.0)
@@ -283,7 +284,7 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
 
     with np.errstate(divide="ignore"):
         d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
-    tp, jp = solve(widths_of(d))
+    tp, jp = solve(widths_of(d), previous=(tp, jp))
     rate, t_now = measure(jp)
     rounds = [len(geoms)]
     t_prev = {}

@@ -274,6 +274,40 @@ class CellModel:
                 ps[k][a:b] = p[k].T
         return Rs, ps
 
+    def tcp_jacobians(self, Q):
+        """TCP poses and tool Jacobians of joint rows ``Q`` (n, 6) [rad], all rows at once, for a
+        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6))``, world
+        frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows), as
+        Pinocchio's ``getFrameJacobian``. From :meth:`joint_frames`: column ``k`` is
+        ``(w_k x (p_tcp - p_k), w_k)`` with ``w_k`` the joint's world axis. None for a part in hand
+        or other joint types."""
+        frames = None if self.in_hand else self.joint_frames(Q)
+        if frames is None:
+            return None
+        Rs, ps = frames
+        m = self.model
+        f = m.frames[self.tcp_frame]
+        jf = int(f.parentJoint)
+        n = len(ps[jf])
+        Rf = Rs[jf].reshape(3 * n, 3)  # (n, 3, 3) @ (3, 3) as one matrix product
+        R = (Rf @ f.placement.rotation).reshape(n, 3, 3)
+        p = ps[jf] + (Rf @ np.asarray(f.placement.translation)).reshape(n, 3)
+        J = np.zeros((n, 6, m.nv))
+        k = jf
+        while k > 0:
+            j = m.joints[k]
+            name = j.shortname()
+            w = (Rs[k][:, :, _AXES[name].index(1.0)] if name in _AXES
+                 else (Rs[k].reshape(3 * n, 3) @ np.asarray(j.extract().axis, dtype=float)).reshape(n, 3))
+            r = p - ps[k]
+            col = J[:, :, j.idx_v]
+            col[:, 0] = w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1]
+            col[:, 1] = w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2]
+            col[:, 2] = w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]
+            col[:, 3:] = w
+            k = int(m.parents[k])
+        return p, R, J
+
     def joint_steps(self, Q):
         """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:
         ``(d_origin, d_rot)``, both (njoints, n-1): the distance between the joint's origins [m]

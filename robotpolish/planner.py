@@ -33,6 +33,7 @@ from .ik import (
     PassEnds,
     approach_configurations,
     reach_report,
+    resolve_pass,
     solve_pass,
     solve_toolpath,
 )
@@ -85,9 +86,11 @@ class Motion:
     vias: dict = field(default_factory=dict)
 
 
-def _solve_each(ik: CellIK, todo, dt: float, samples_per_loop: int) -> list:
-    """:func:`~robotpolish.ik.solve_pass` of each ``(k, pass, q_previous)`` of ``todo``."""
-    return [solve_pass(ik, p, dt=dt, samples_per_loop=samples_per_loop, q_previous=q) for _, p, q in todo]
+def _resolve_each(ik: CellIK, todo, dt: float, samples_per_loop: int) -> list:
+    """Each ``(k, pass, previous pass joints, q_previous)`` of ``todo`` solved again: from its previous
+    solution (:func:`~robotpolish.ik.resolve_pass`), else followed with placo from ``q_previous``."""
+    return [resolve_pass(ik, p, old) or solve_pass(ik, p, dt=dt, samples_per_loop=samples_per_loop, q_previous=q)
+            for _, p, old, q in todo]
 
 
 def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=None, executor=None,
@@ -115,16 +118,17 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
         tp = build_toolpath(cell, corner=corner)
         secs["toolpath"] = secs.get("toolpath", 0.0) + time.perf_counter() - t
         t = time.perf_counter()
-        if only is None or len(only) == len(tp.passes):
+        if previous is None:
             jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
-        else:  # these passes again, each from where the robot came from before; the others as they were
+        else:  # these passes (default: all) again, from their previous solution; the others as they were
             passes = list(previous[1].passes)
-            todo = [(k, p, passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes) if p.index in only]
+            todo = [(k, p, passes[k], passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes)
+                    if only is None or p.index in only]
             dt = loop_time / tp.samples_per_loop
             half = len(todo) // 2 if executor is not None and executor.workers > 1 and len(todo) > 1 else 0
-            call = executor.submit(_solve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
-            done = _solve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
-            for (k, _, _), pj in zip(todo[half:] + todo[:half], done):
+            call = executor.submit(_resolve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
+            done = _resolve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
+            for (k, _, _, _), pj in zip(todo[half:] + todo[:half], done):
                 passes[k] = pj
             jp = replace(previous[1], passes=tuple(passes))
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t

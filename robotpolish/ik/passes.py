@@ -269,6 +269,73 @@ def _pass_start(ik: CellIK, pass_, q_previous, dt: float, samples_per_loop: int,
     return start, time.perf_counter() - t
 
 
+#: Gauss-Newton steps :func:`resolve_pass` takes at most; each one squares the error
+NEWTON_STEPS = 4
+#: a Gauss-Newton step larger than this on any joint [rad] means the guess is not near: :func:`resolve_pass` declines
+NEWTON_MAX_STEP = 0.2
+
+
+def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
+    """The joints of ``pass_`` from a solution of a nearby pass: the same pass with other corner
+    blends (the same samples, moved by a fraction of a millimetre), by Gauss-Newton on every
+    waypoint at once, or None when that does not give an equally good pass (the caller then
+    follows the pass with placo, :func:`solve_pass`).
+
+    Each waypoint's full pose is the target: the TCP position and tool axis of ``pass_`` and the
+    spindle roll of ``previous`` there (its tcp x axis, projected normal to the new axis), so the
+    free rotation stays the one placo chose. The steps solve ``J dq = e`` with the tool Jacobians
+    of :meth:`~robotpolish.model.CellModel.tcp_jacobians` (position error, and half the sum of the
+    axes' cross products for the rotation). Declined: a part in hand, other joint types, a
+    different number of waypoints, a singular Jacobian, a step over ``NEWTON_MAX_STEP``, a waypoint
+    that misses the accuracy after ``NEWTON_STEPS`` steps, a configuration past a joint limit, or a
+    continuity event (jump, wrist flip, elbow change) that ``previous`` does not have.
+    """
+    o, cm = ik.options, ik.cell_model
+    P = np.ascontiguousarray(pass_.positions, dtype=float)
+    A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
+    if len(P) != len(previous.q) or cm.in_hand:
+        return None
+    t0 = time.perf_counter()
+    Q = np.array(previous.q, dtype=float)
+    first = cm.tcp_jacobians(Q)
+    if first is None:
+        return None
+    _, R, J = first
+    X = R[:, :, 0] - np.sum(R[:, :, 0] * A, axis=1)[:, None] * A
+    X /= np.linalg.norm(X, axis=1)[:, None]
+    goal = np.stack([X, np.cross(A, X), A], axis=2)  # the wanted TCP rotations
+    steps = 0
+    for steps in range(NEWTON_STEPS + 1):
+        if steps:
+            p, R, J = cm.tcp_jacobians(Q)
+        else:
+            p = first[0]
+        e = np.concatenate([P - p, 0.5 * sum(np.cross(R[:, :, c], goal[:, :, c]) for c in range(3))], axis=1)
+        if np.abs(e).max() < 1e-12 or steps == NEWTON_STEPS:
+            break
+        try:
+            dq = np.linalg.solve(J, e[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(dq)) or np.abs(dq).max() > NEWTON_MAX_STEP:
+            return None
+        Q += dq
+    t1 = time.perf_counter()
+    pe, ae = fk_errors(p, R, P, A)
+    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
+        return None
+    figs = pass_figures(ik, Q, P, A, Q[0], previous.dt, pe, ae, R)
+    if {e["kind"] for e in figs["events"]} - {e["kind"] for e in previous.events}:
+        return None
+    t2 = time.perf_counter()
+    return PassJoints(
+        index=pass_.index, u=np.asarray(pass_.u, float), q=Q, position_error=pe, axis_error=ae,
+        branch=previous.branch, dt=previous.dt, iterations=np.full(len(Q), steps, dtype=np.int32),
+        solve_time=t1 - t0, check_time=t2 - t1, start_time=0.0, starts=previous.starts,
+        clearance=previous.clearance, **figs,
+    )
+
+
 #: waypoints from which :func:`solve_toolpath` solves the toolpath in two halves, one per core
 SPLIT_MIN_WAYPOINTS = 20_000
 

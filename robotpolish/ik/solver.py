@@ -47,6 +47,11 @@ log = logging.getLogger(__name__)
 Progress = Callable[[int, int], None]
 
 
+#: how far :meth:`CellIK._solve_once` moves each joint off a configuration where placo's axis
+#: tasks are exactly aligned (their QP is NaN there) [rad]; the TCP moves by about a nanometre
+EXACT_NUDGE = 1e-9
+
+
 @dataclass(frozen=True)
 class IKOptions:
     """Settings of the IK stage (SI units).
@@ -238,14 +243,26 @@ class CellIK:
 
         Without a step cap, a hard linearised step toward an unreachable or singular target is
         huge; the cap keeps the arm near its last configuration so misses stay local.
+
+        placo's axis-align tasks divide by the angle between the axis and its target: from a
+        configuration where an axis lies exactly on its target (a seed solved exactly, with the
+        same axis or its own x axis as the target) the QP solution is NaN. The arm is then moved
+        off it by :data:`EXACT_NUDGE` and the step tried again, before any fallback.
         """
         solver = self.solver
         try:
             solver.solve(True)
             self.robot.update_kinematics()
             return 0
-        except RuntimeError:
-            pass
+        except RuntimeError as exc:
+            if "NaN" in str(exc):
+                self.set_q(self.get_q() + EXACT_NUDGE)
+                try:
+                    solver.solve(True)
+                    self.robot.update_kinematics()
+                    return 0
+                except RuntimeError:
+                    pass
         dt, vel = solver.dt, self._velocity_limits
         solver.dt = max(dt, self.options.fallback_step / float(self.velocity.min()))
         solver.enable_velocity_limits(True)
