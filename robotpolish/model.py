@@ -274,39 +274,51 @@ class CellModel:
                 ps[k][a:b] = p[k].T
         return Rs, ps
 
-    def tcp_jacobians(self, Q):
+    def tcp_jacobians(self, Q, jacobians: bool = True):
         """TCP poses and tool Jacobians of joint rows ``Q`` (n, 6) [rad], all rows at once, for a
-        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6))``, world
-        frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows), as
-        Pinocchio's ``getFrameJacobian``. From :meth:`joint_frames`: column ``k`` is
-        ``(w_k x (p_tcp - p_k), w_k)`` with ``w_k`` the joint's world axis. None for a part in hand
-        or other joint types."""
-        frames = None if self.in_hand else self.joint_frames(Q)
-        if frames is None:
+        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6) or None)``,
+        world frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows)
+        as Pinocchio's ``getFrameJacobian``: column ``k`` is ``(w_k x (p_tcp - p_k), w_k)`` with
+        ``w_k`` the joint's world axis (the frames of :func:`_compose`, chunk by chunk; without
+        ``jacobians`` only the poses). None for a part in hand or other joint types."""
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
+        chain = None if self.in_hand else _revolute_chain(self.model)
+        if chain is None:
             return None
-        Rs, ps = frames
         m = self.model
         f = m.frames[self.tcp_frame]
         jf = int(f.parentJoint)
-        n = len(ps[jf])
-        Rf = Rs[jf].reshape(3 * n, 3)  # (n, 3, 3) @ (3, 3) as one matrix product
-        R = (Rf @ f.placement.rotation).reshape(n, 3, 3)
-        p = ps[jf] + (Rf @ np.asarray(f.placement.translation)).reshape(n, 3)
-        J = np.zeros((n, 6, m.nv))
-        k = jf
-        while k > 0:
-            j = m.joints[k]
-            name = j.shortname()
-            w = (Rs[k][:, :, _AXES[name].index(1.0)] if name in _AXES
-                 else (Rs[k].reshape(3 * n, 3) @ np.asarray(j.extract().axis, dtype=float)).reshape(n, 3))
-            r = p - ps[k]
-            col = J[:, :, j.idx_v]
-            col[:, 0] = w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1]
-            col[:, 1] = w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2]
-            col[:, 2] = w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]
-            col[:, 3:] = w
-            k = int(m.parents[k])
-        return p, R, J
+        keep = _ancestors(m, jf)
+        FR, Ft = np.asarray(f.placement.rotation), np.asarray(f.placement.translation)
+        axes = {}
+        for k in keep:
+            name = m.joints[k].shortname()
+            axes[k] = _AXES[name].index(1.0) if name in _AXES else np.asarray(m.joints[k].extract().axis, float)
+        n = len(Q)
+        P, R = np.empty((3, n)), np.empty((3, 3, n))
+        J6 = np.zeros((m.nv, 6, n)) if jacobians else None  # [column, row, waypoint]
+        QT = np.ascontiguousarray(Q.T)
+        for a in range(0, n, _FK_CHUNK):
+            b = min(n, a + _FK_CHUNK)
+            Rk, pk = _compose(chain, QT[:, a:b], keep)
+            Rj = Rk[jf]  # (3, 3, c): Rj[r, col]
+            for col in range(3):
+                R[:, col, a:b] = Rj[:, 0] * FR[0, col] + Rj[:, 1] * FR[1, col] + Rj[:, 2] * FR[2, col]
+            pt = pk[jf] + Rj[:, 0] * Ft[0] + Rj[:, 1] * Ft[1] + Rj[:, 2] * Ft[2]
+            P[:, a:b] = pt
+            if not jacobians:
+                continue
+            for k in keep:
+                ax = axes[k]
+                w = (Rk[k][:, ax] if isinstance(ax, int)
+                     else Rk[k][:, 0] * ax[0] + Rk[k][:, 1] * ax[1] + Rk[k][:, 2] * ax[2])
+                r = pt - pk[k]
+                col = J6[m.joints[k].idx_v, :, a:b]
+                col[0] = w[1] * r[2] - w[2] * r[1]
+                col[1] = w[2] * r[0] - w[0] * r[2]
+                col[2] = w[0] * r[1] - w[1] * r[0]
+                col[3:] = w
+        return P.T, R.transpose(2, 0, 1), None if J6 is None else J6.transpose(2, 1, 0)
 
     def joint_steps(self, Q):
         """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:

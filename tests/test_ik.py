@@ -246,7 +246,9 @@ def test_plate_fk_matches_every_pose(plate_solution):
     assert rep["ok"] and rep["continuity_ok"], rep
     assert seen[-1] == (tp.n_poses, tp.n_poses)
     st = jp.stats()
-    assert st["iterations_per_waypoint"] < 1.5
+    # placo on every 4th waypoint, then two Gauss-Newton steps reach every pose exactly: no re-solves
+    assert st["iterations_per_waypoint"] <= 2.5 and st["max_iterations"] <= ik.passes.NEWTON_STEPS
+    assert st["max_position_error_m"] < 1e-10
     for pj in jp.passes:
         assert "elbow" in pj.branch and "spindle roll" in pj.branch
         assert pj.manipulability.shape == (len(pj.u),) and np.all(pj.manipulability > 0)

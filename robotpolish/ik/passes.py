@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from .geometry import normalize
 from .reach import fk_errors, pass_figures
@@ -47,7 +48,8 @@ class PassJoints:
             first waypoint (transported to each axis), unwrapped [rad].
         step_ratio: (n, 6) ``|q[i] - q[i-1]| / (dt * v_max)`` per joint (row 0 from the pass's
             start configuration) [-]; above ``velocity_margin`` is a jump.
-        iterations: (n,) placo solves spent on each waypoint.
+        iterations: (n,) solver steps spent on each waypoint: placo solves, or the Gauss-Newton
+            steps of the exact solve (:func:`exact_poses`).
         events: continuity events, dicts ``{kind, index, joint, value}``, kind in
             ``jump`` (step beyond the velocity bound), ``wrist flip``, ``elbow change``.
         reason: (n,) why a waypoint misses the accuracy: "" (it does not), ``out of reach``,
@@ -219,22 +221,34 @@ def _solve_pass(
     chosen = [r for r in starts if r["chosen"]]
     clearance = chosen[0]["clearance_mm"] / 1e3 if chosen and chosen[0]["clearance_mm"] is not None else math.inf
     t1 = time.perf_counter()
-    Q, _ = ik.follow(P, A, x_ref, q0, dt, progress=progress, progress_offset=progress_offset,
-                     progress_total=progress_total)
-    iterations = np.full(n, o.solves_per_waypoint, dtype=np.int32)
-    t2 = time.perf_counter()
-    Pk, R = ik.tcp_poses(Q)  # the accuracy check: Pinocchio FK of every waypoint
-    pe, ae = fk_errors(Pk, R, P, A)
-    miss = np.flatnonzero((pe > o.tol_position) | (ae > o.tol_axis))
-    t3 = time.perf_counter()
-    if miss.size:
-        ik.refine(Q, miss, P, A, x_ref, iterations)
-    t4 = time.perf_counter()
-    if miss.size:
-        Pm, Rm = ik.tcp_poses(Q[miss])
-        R[miss] = Rm
-        pe[miss], ae[miss] = fk_errors(Pm, Rm, P[miss], A[miss])
-    figs = pass_figures(ik, Q, P, A, q0, dt, pe, ae, R)
+    strided = _follow_strided(ik, P, A, pass_.u, x_ref, q0, dt, progress, progress_offset, progress_total)
+    figs = None
+    if strided is not None:
+        Q, pe, ae, R, steps = strided
+        iterations = np.full(n, steps, dtype=np.int32)
+        t2 = t3 = t4 = time.perf_counter()
+        figs = pass_figures(ik, Q, P, A, q0, dt, pe, ae, R)
+        if any(e["kind"] == "jump" for e in figs["events"]):
+            figs = None  # placo follows every waypoint, each step within the velocity bound
+    how = f"placo every {o.follow_stride}th waypoint, exact in between" if figs is not None else "placo throughout"
+    if figs is None:
+        t1 = time.perf_counter()
+        Q, _ = ik.follow(P, A, x_ref, q0, dt, progress=progress, progress_offset=progress_offset,
+                         progress_total=progress_total)
+        iterations = np.full(n, o.solves_per_waypoint, dtype=np.int32)
+        t2 = time.perf_counter()
+        Pk, R = ik.tcp_poses(Q)  # the accuracy check: Pinocchio FK of every waypoint
+        pe, ae = fk_errors(Pk, R, P, A)
+        miss = np.flatnonzero((pe > o.tol_position) | (ae > o.tol_axis))
+        t3 = time.perf_counter()
+        if miss.size:
+            ik.refine(Q, miss, P, A, x_ref, iterations)
+        t4 = time.perf_counter()
+        if miss.size:
+            Pm, Rm = ik.tcp_poses(Q[miss])
+            R[miss] = Rm
+            pe[miss], ae[miss] = fk_errors(Pm, Rm, P[miss], A[miss])
+        figs = pass_figures(ik, Q, P, A, q0, dt, pe, ae, R)
     t5 = time.perf_counter()
     pj = PassJoints(
         index=pass_.index,
@@ -253,8 +267,10 @@ def _solve_pass(
         **figs,
     )
     log.info(
-        "pass %d: %d waypoints, %.1f µs/waypoint solve, %d re-solved, max error %.2e m / %.2e°, %d events",
-        pass_.index, n, 1e6 * pj.solve_time / max(n, 1), miss.size, pe.max(), math.degrees(ae.max()), len(pj.events),
+        "pass %d: %d waypoints, %.1f µs/waypoint solve, %s, max error %.2e m / %.2e°, %d events",
+        pass_.index, n, 1e6 * pj.solve_time / max(n, 1),
+        how,
+        pe.max(), math.degrees(ae.max()), len(pj.events),
     )
     return pj, next_hint
 
@@ -275,41 +291,30 @@ NEWTON_STEPS = 4
 NEWTON_MAX_STEP = 0.2
 
 
-def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
-    """The joints of ``pass_`` from a solution of a nearby pass: the same pass with other corner
-    blends (the same samples, moved by a fraction of a millimetre), by Gauss-Newton on every
-    waypoint at once, or None when that does not give an equally good pass (the caller then
-    follows the pass with placo, :func:`solve_pass`).
+def exact_poses(cell_model, P: np.ndarray, A: np.ndarray, Q0: np.ndarray):
+    """Every waypoint's joints solved exactly from a nearby guess, by Gauss-Newton on all of them at
+    once: ``(Q (n, 6) [rad], TCP positions (n, 3) [m], rotations (n, 3, 3), steps)``, or None (a part
+    in hand or other joint types, a singular Jacobian, a step over :data:`NEWTON_MAX_STEP`).
 
-    Each waypoint's full pose is the target: the TCP position and tool axis of ``pass_`` and the
-    spindle roll of ``previous`` there (its tcp x axis, projected normal to the new axis), so the
-    free rotation stays the one placo chose. The steps solve ``J dq = e`` with the tool Jacobians
-    of :meth:`~robotpolish.model.CellModel.tcp_jacobians` (position error, and half the sum of the
-    axes' cross products for the rotation). Declined: a part in hand, other joint types, a
-    different number of waypoints, a singular Jacobian, a step over ``NEWTON_MAX_STEP``, a waypoint
-    that misses the accuracy after ``NEWTON_STEPS`` steps, a configuration past a joint limit, or a
-    continuity event (jump, wrist flip, elbow change) that ``previous`` does not have.
+    Each waypoint's full pose is the target: the TCP position ``P`` and unit tool axis ``A`` (n, 3),
+    and the spindle roll of the guess ``Q0`` there (its tcp x axis, projected normal to the axis), so
+    the free rotation stays the guess's. The steps solve ``J dq = e`` with the tool Jacobians of
+    :meth:`~robotpolish.model.CellModel.tcp_jacobians` (position error, and half the sum of the
+    axes' cross products for the rotation), at most :data:`NEWTON_STEPS`: each squares the error.
+    The result may still miss where the guess was poor: the caller checks the errors.
     """
-    o, cm = ik.options, ik.cell_model
-    P = np.ascontiguousarray(pass_.positions, dtype=float)
-    A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
-    if len(P) != len(previous.q) or cm.in_hand:
-        return None
-    t0 = time.perf_counter()
-    Q = np.array(previous.q, dtype=float)
-    first = cm.tcp_jacobians(Q)
+    Q = np.array(Q0, dtype=float)
+    first = cell_model.tcp_jacobians(Q)
     if first is None:
         return None
-    _, R, J = first
+    p, R, J = first
     X = R[:, :, 0] - np.sum(R[:, :, 0] * A, axis=1)[:, None] * A
     X /= np.linalg.norm(X, axis=1)[:, None]
     goal = np.stack([X, np.cross(A, X), A], axis=2)  # the wanted TCP rotations
     steps = 0
     for steps in range(NEWTON_STEPS + 1):
         if steps:
-            p, R, J = cm.tcp_jacobians(Q)
-        else:
-            p = first[0]
+            p, R, J = cell_model.tcp_jacobians(Q)
         e = np.concatenate([P - p, 0.5 * sum(np.cross(R[:, :, c], goal[:, :, c]) for c in range(3))], axis=1)
         if np.abs(e).max() < 1e-12 or steps == NEWTON_STEPS:
             break
@@ -320,6 +325,29 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
         if not np.all(np.isfinite(dq)) or np.abs(dq).max() > NEWTON_MAX_STEP:
             return None
         Q += dq
+    return Q, p, R, steps
+
+
+def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
+    """The joints of ``pass_`` from a solution of a nearby pass: the same pass with other corner
+    blends (the same samples, moved by a fraction of a millimetre), every waypoint solved exactly
+    from ``previous`` on its spindle roll (:func:`exact_poses`), or None when that does not give an
+    equally good pass (the caller then follows the pass with placo, :func:`solve_pass`).
+
+    Declined: what :func:`exact_poses` declines, a different number of waypoints, a waypoint that
+    misses the accuracy, a configuration past a joint limit, or a continuity event (jump, wrist flip,
+    elbow change) that ``previous`` does not have.
+    """
+    o = ik.options
+    P = np.ascontiguousarray(pass_.positions, dtype=float)
+    A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
+    if len(P) != len(previous.q):
+        return None
+    t0 = time.perf_counter()
+    exact = exact_poses(ik.cell_model, P, A, previous.q)
+    if exact is None:
+        return None
+    Q, p, R, steps = exact
     t1 = time.perf_counter()
     pe, ae = fk_errors(p, R, P, A)
     if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
@@ -334,6 +362,28 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
         solve_time=t1 - t0, check_time=t2 - t1, start_time=0.0, starts=previous.starts,
         clearance=previous.clearance, **figs,
     )
+
+
+def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offset, progress_total):
+    """Placo follows every ``follow_stride``-th waypoint (and the last) at that many times ``dt``;
+    every waypoint is then solved exactly (:func:`exact_poses`) from the cubic spline through those
+    configurations in ``u``. ``(Q, positions, rotations, steps)``, or None: too few waypoints, or
+    a waypoint that the exact solve misses or puts past a joint limit (placo then follows them all)."""
+    o, n, k = ik.options, len(P), ik.options.follow_stride
+    if k < 2 or n < 8 * k or ik.cell_model.in_hand:
+        return None
+    idx = np.unique(np.r_[np.arange(0, n, k), n - 1])
+    Qk, _ = ik.follow(P[idx], A[idx], x_ref, q0, dt * k, progress=progress, progress_offset=progress_offset,
+                      progress_total=progress_total)
+    guess = CubicSpline(np.asarray(u, float)[idx], Qk, axis=0)(np.asarray(u, float))
+    exact = exact_poses(ik.cell_model, P, A, guess)
+    if exact is None:
+        return None
+    Q, p, R, steps = exact
+    pe, ae = fk_errors(p, R, P, A)
+    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
+        return None
+    return Q, pe, ae, R, steps
 
 
 #: waypoints from which :func:`solve_toolpath` solves the toolpath in two halves, one per core

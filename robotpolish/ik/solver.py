@@ -84,6 +84,9 @@ class IKOptions:
         clearance_samples: preview configurations whose clearance is measured per candidate.
         start_ranks: ``(pass index, rank)`` pairs: that pass takes the rank-th best previewed
             start candidate instead of the best (the search before failing asks for these).
+        follow_stride: placo follows every this-many-th waypoint of a pass (and its last), at that
+            many times the step; every waypoint is then solved exactly from the spline through
+            them (:func:`~robotpolish.ik.passes.solve_pass`); 1: placo follows every waypoint.
     """
 
     tol_position: float = 1e-5
@@ -106,6 +109,7 @@ class IKOptions:
     clearance_ref: float = 0.02
     clearance_samples: int = 40
     start_ranks: tuple = ()
+    follow_stride: int = 4
 
 
 class IKError(RobotpolishError):
