@@ -2,10 +2,16 @@
 
 Every tool pose of a :class:`~robotpolish.toolpath.Toolpath` (TCP position and unit tool axis,
 world frame) becomes a joint configuration of the cell's robot. Each pass starts from a
-configuration chosen on purpose (:func:`~robotpolish.ik.start.choose_start`), follows the pass
-with warm-started placo solves (:meth:`CellIK.follow`), is checked with Pinocchio at every
-waypoint, and has the waypoints that miss re-solved with more iterations (:meth:`CellIK.refine`).
-Nothing raises on a miss: misses and continuity events are data (:func:`reach_report`).
+configuration chosen on purpose (:func:`~robotpolish.ik.start.choose_start`) and placo follows it
+with warm-started, velocity-limited solves (:meth:`CellIK.follow`) on every
+``IKOptions.follow_stride``-th waypoint; every waypoint is then solved exactly from the spline
+through those configurations, keeping placo's spindle roll (:func:`exact_poses`, Gauss-Newton on
+all waypoints at once), and checked by forward kinematics (Pinocchio's, or the vectorised kernel
+that checks itself against it). Where that misses, passes a joint limit or jumps, placo follows
+every waypoint, the result is checked with Pinocchio waypoint by waypoint and the misses are
+re-solved with more iterations (:meth:`CellIK.refine`). A pass solved again with other corner
+blends starts from its previous solution (:func:`resolve_pass`). Nothing raises on a miss: misses
+and continuity events are data (:func:`reach_report`).
 """
 
 from __future__ import annotations
@@ -347,9 +353,11 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
     exact = exact_poses(ik.cell_model, P, A, previous.q)
     if exact is None:
         return None
-    Q, p, R, steps = exact
+    Q, _, _, steps = exact
     t1 = time.perf_counter()
-    pe, ae = fk_errors(p, R, P, A)
+    T = ik.cell_model.tcp_poses(Q)  # the accuracy check (the FK kernel checks itself against Pinocchio)
+    R = T[:, :3, :3]
+    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
     if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
         return None
     figs = pass_figures(ik, Q, P, A, Q[0], previous.dt, pe, ae, R)
@@ -373,14 +381,19 @@ def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offse
     if k < 2 or n < 8 * k or ik.cell_model.in_hand:
         return None
     idx = np.unique(np.r_[np.arange(0, n, k), n - 1])
+    if progress is not None:  # in the pass's own waypoints
+        report = progress
+        progress = lambda d, t: report(progress_offset + min(n, (d - progress_offset) * k), t)
     Qk, _ = ik.follow(P[idx], A[idx], x_ref, q0, dt * k, progress=progress, progress_offset=progress_offset,
                       progress_total=progress_total)
     guess = CubicSpline(np.asarray(u, float)[idx], Qk, axis=0)(np.asarray(u, float))
     exact = exact_poses(ik.cell_model, P, A, guess)
     if exact is None:
         return None
-    Q, p, R, steps = exact
-    pe, ae = fk_errors(p, R, P, A)
+    Q, _, _, steps = exact
+    T = ik.cell_model.tcp_poses(Q)  # the accuracy check (the FK kernel checks itself against Pinocchio)
+    R = T[:, :3, :3]
+    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
     if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
         return None
     return Q, pe, ae, R, steps
