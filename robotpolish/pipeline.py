@@ -40,7 +40,7 @@ from .cell import PATTERN_TYPES, Cell
 from .cell import load_cell as _load_cell
 from .checks import Verification, verify
 from .errors import CellError, ExportError
-from .executors import SerialExecutor, Task, run_graph
+from .executors import SerialExecutor, Task, one_blas_thread, run_graph
 from .exporters import EXPORTERS, ProgramInfo, export_program, export_toolpath, loop_time_cap
 from .exporters._common import check_language, write_all
 from .exporters.joint_csv import csv_text, json_text
@@ -675,8 +675,9 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
             # the paper's ideal motion depends on the cell alone: its contact map on the second core
             # while this one builds the toolpath and its half of the IK
             early = {"ideal": executor.submit(_timed, ideal_contact_map, cell)}
-        motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
-        motion = _search_before_failing(motion, progress, executor)
+        with one_blas_thread():  # as in every executor's calls: the same arithmetic, serial or forked
+            motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
+            motion = _search_before_failing(motion, progress, executor)
     except BaseException as exc:
         for call in early.values():
             call.cancel()
