@@ -12,7 +12,9 @@ fields within 1e-9 of each field's maximum, the same contact time and mean force
 relative. (The kernel itself agrees with the old per-hit loop to ~3e-13 of the field maxima and its
 metrics to 1e-9 relative on the plate, knee and 100k-pose cylinder and plate benchmark cells.) The
 general, node-by-node stencil (:func:`_stencil_nodes`, spheres, meshes, curved grid lines) is held to
-the same reference on a sphere cap, the knee mesh and a cylinder with the carrier round its arc.
+the same reference on a sphere cap, the knee mesh and a cylinder with the carrier round its arc; its
+pruning (only the nodes of each stencil row that can touch are evaluated) is held to the whole stencil
+bit for bit, on those cells and on synthetic grids curving towards the tool.
 """
 
 from __future__ import annotations
@@ -183,6 +185,146 @@ def test_general_stencil_equals_the_brute_force_accumulation(tmp_path, monkeypat
     assert sum(seen) == int(motion.polishing.sum()) and not rows  # every sample through the general stencil
     assert cm.metrics["truncated_share"] == 0
     _compare(cm, motion, grid, cell, model)
+
+
+def _whole_stencil(comp, grp, slope, m_off, K, step_maj, step_min, base, P, V, r, lim, chunk):
+    """The general stencil without its pruning: every node of every sample's ``(2M+1) x (2K+1)``
+    stencil evaluated at once (the same operations as :func:`contact._stencil_nodes`, in the same
+    order), yielding what it yields."""
+    X = np.stack(comp, -1)
+    kk = np.arange(-K, K + 1) * step_min
+    for c0 in range(0, len(grp), chunk):
+        g = grp[c0:c0 + chunk]
+        shift = np.rint(slope[c0:c0 + len(g), None] * m_off[None, :]).astype(np.int64)
+        idx = base[g][:, None, None] + (m_off * step_maj)[None, :, None] + shift[:, :, None] * step_min + kk
+        d = X[idx] - P[g][:, None, None, :]
+        v = V[g][:, None, None, :]
+        z = d[..., 0] * v[..., 0] + d[..., 1] * v[..., 1] + d[..., 2] * v[..., 2]
+        rho2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2] - z * z
+        hit = (rho2 < r * r) & (np.abs(z) < lim)
+        edge = int(np.count_nonzero(hit[:, :, [0, -1]].any(axis=(1, 2)) | hit[:, [0, -1], :].any(axis=(1, 2))))
+        s, m, k = np.nonzero(hit)
+        yield g, idx[s, m, k], s, z[s, m, k], rho2[s, m, k], edge
+
+
+def _general_runs(monkeypatch, stencil=None):
+    """Patch :func:`contact._stencil_nodes` (by ``stencil`` if given) to record its arguments and a copy
+    of what it yields (:func:`contact._accumulate` overwrites ``ρ²``)."""
+    runs = []
+    inner = stencil or contact._stencil_nodes
+
+    def recorded(*a, **k):
+        run = (a, [])
+        runs.append(run)
+        for out in inner(*a, **k):
+            run[1].append(tuple(np.array(x, copy=True) if isinstance(x, np.ndarray) else x for x in out))
+            yield out
+
+    monkeypatch.setattr(contact, "_stencil_nodes", recorded)
+    return runs
+
+
+@pytest.mark.parametrize("part,direction,process,depth_cap,spacing", [
+    ("sphere", "x", None, 3.0, None), ("sphere", [1, 1, 0], {"force": 20, "preston": 1e-7}, 3.0, None),
+    ("sphere", "y", None, 3.0, 2.5e-3), ("sphere", "y", None, 1.0, None), ("knee", "x", None, 3.0, None),
+    ("knee", "x", {"force": 20}, 1.5, None),
+    ("cylinder", "y", None, 3.0, None), ("cylinder", "y", None, 1.0, 3e-3)])
+def test_pruned_general_stencil_equals_the_whole_stencil(tmp_path, monkeypatch, part, direction, process,
+                                                         depth_cap, spacing):
+    """The general stencil skips the nodes of each stencil row that cannot touch (a bound on the row's
+    distance from a straight line, :func:`contact._line_bounds`): against every node of the whole
+    stencil evaluated (the algorithm before that pruning), the same hits in the same order with the
+    same values bit for bit, the same truncation counts, and a contact map equal in every field. Also
+    with a shallow depth cap and a coarse grid (footprints reaching the stencil's edges, long chords
+    on a strongly curved grid), the robot's kind of errors in the motion, and the tool pressed deeper on
+    one in five samples (0.2 d0; 3 d0 with the shallow caps)."""
+    cell = _cell(tmp_path, part, direction, process)
+    grid = surface_grid(cell, spacing)
+    model = replace(ContactModel.from_cell(cell), depth_cap=depth_cap)
+    motion = perturbed(ToolMotion.from_toolpath(build_toolpath(cell)), seed=5)
+    deeper = np.zeros(len(motion.positions), bool)
+    deeper[::5] = True
+    extra = (0.2 if depth_cap >= 3 else 3.0) * cell.tool.penetration
+    push = grid.normals.reshape(-1, 3)[grid.nearest_nodes(motion.positions)] * extra
+    motion = replace(motion, positions=np.where(deeper[:, None], motion.positions - push, motion.positions))
+    runs = _general_runs(monkeypatch)
+    cm = contact_map(motion, grid, cell.tool, model)
+    ref_runs = _general_runs(monkeypatch, _whole_stencil)
+    ref = contact_map(motion, grid, cell.tool, model)
+    assert len(runs) == len(ref_runs) > 0
+    n_hits = n_edge = 0
+    for (_, outs), (_, ref_outs) in zip(runs, ref_runs):
+        assert len(outs) == len(ref_outs)
+        for got, want in zip(outs, ref_outs):
+            for x, y in zip(got[:5], want[:5]):
+                assert x.shape == y.shape and np.array_equal(x, y)
+            assert got[5] == want[5]
+            n_hits += len(want[1])
+            n_edge += want[5]
+    assert n_hits > 1000
+    if depth_cap < 3:
+        assert n_edge > 0  # footprints cut by the stencil's edges: the truncation count is tested too
+    for name in ("removal", "dwell", "contact_time", "tool_wear", "region", "across_profile", "along_profile"):
+        assert np.array_equal(getattr(cm, name), getattr(ref, name), equal_nan=name.endswith("profile")), name
+    assert cm.metrics.keys() == ref.metrics.keys()
+    for key, value in ref.metrics.items():
+        assert cm.metrics[key] == value or np.isnan(value) and np.isnan(cm.metrics[key]), key
+    # the comparison sees a stencil one node short: the whole stencil without its last node along the rows
+    def short(*a):
+        for g, ii, s, z, rho2, edge in _whole_stencil(*a):
+            keep = np.ones(len(ii), bool)
+            keep[-1:] = False
+            yield g, ii[keep], s[keep], z[keep], rho2[keep], edge
+
+    _general_runs(monkeypatch, short)
+    assert not np.array_equal(contact_map(motion, grid, cell.tool, model).removal, ref.removal)
+
+
+@pytest.mark.parametrize("shape", ["bowl", "saddle", "ridges"])
+def test_pruned_general_stencil_on_concave_grids(monkeypatch, shape):
+    """The general stencil's pruning on synthetic grids that curve towards the tool (where a row's nodes
+    are nearer the tool axis than the straight line through its centre and the next node, and only the
+    bound on their distance from it keeps them), with holes in the grid, tools pressed up to 3 d0 deep
+    and axes at up to 30° from the grid rows: the same hits, values and truncation counts as the whole
+    stencil, bit for bit. Without the bound (``E = 0``) the comparison fails."""
+    rng = np.random.default_rng(7)
+    h, r, L, K, M = 1e-3, 0.016, 0.032, 5, 18
+    pad, n = M + K + 2, 90
+    nbp = n + 2 * pad
+    u = (np.arange(nbp) - nbp / 2) * h
+    A, B = np.meshgrid(u, u, indexing="ij")
+    Zs = {"bowl": (A ** 2 + B ** 2) / (2 * 0.03), "saddle": (A ** 2 - 0.3 * B ** 2) / (2 * 0.025),
+          "ridges": 2e-3 * np.cos(A / 4e-3) + (A ** 2) / (2 * 0.05)}[shape]
+    valid = np.zeros((nbp, nbp), bool)
+    valid[pad:pad + n, pad:pad + n] = True
+    valid &= rng.random(valid.shape) > 0.03  # holes: rows whose centre is off the surface
+    comp = [np.where(valid, x, contact._FAR).ravel() for x in (A, B, Zs)]
+    m = 400
+    ia, ib = rng.integers(pad + 10, pad + n - 10, (2, m))
+    X0 = np.stack([A[ia, ib], B[ia, ib], Zs[ia, ib]], -1)
+    ang = rng.uniform(-np.pi / 6, np.pi / 6, m)
+    V = np.stack([np.sin(ang), np.cos(ang), rng.uniform(-0.1, 0.1, m)], -1)
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    up = np.cross(V, [1.0, 0.0, 0.0])
+    up *= np.sign(up[:, 2:])
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    P = X0 + up * (r - rng.uniform(0, 6e-4, m))[:, None]  # the axis 0 ... 0.6 mm into the surface
+    slope = np.tan(ang)
+    args = (comp, np.arange(m), slope, np.arange(-M, M + 1), K, 1, nbp, ia * nbp + ib, P, V, r, L / 2 + h / 2, 128)
+
+    def same(stencil):
+        outs, refs = list(stencil(*args)), list(_whole_stencil(*args))
+        n_hits = sum(len(x[1]) for x in refs)
+        assert n_hits > 10000 and sum(x[5] for x in refs) > 0
+        return len(outs) == len(refs) and all(
+            all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(o[1:5], w[1:5])) and o[5] == w[5]
+            for o, w in zip(outs, refs))
+
+    assert same(contact._stencil_nodes)
+    bounds = contact._line_bounds
+    monkeypatch.setattr(contact, "_line_bounds", lambda *a: (bounds(*a)[0], np.where(
+        np.isfinite(bounds(*a)[1]), 0.0, np.inf)))
+    assert not same(contact._stencil_nodes)
 
 
 @pytest.mark.parametrize("part", ["plate", "sphere"])
