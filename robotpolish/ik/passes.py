@@ -342,7 +342,8 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
 
     Declined: what :func:`exact_poses` declines, a different number of waypoints, a waypoint that
     misses the accuracy, a configuration past a joint limit, or a continuity event (jump, wrist flip,
-    elbow change) that ``previous`` does not have.
+    elbow change) that ``previous`` does not have. The start's figures (branch, the candidates
+    previewed, clearance, the search's time) are carried over from ``previous``: its start is kept.
     """
     o = ik.options
     P = np.ascontiguousarray(pass_.positions, dtype=float)
@@ -367,7 +368,7 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
     return PassJoints(
         index=pass_.index, u=np.asarray(pass_.u, float), q=Q, position_error=pe, axis_error=ae,
         branch=previous.branch, dt=previous.dt, iterations=np.full(len(Q), steps, dtype=np.int32),
-        solve_time=t1 - t0, check_time=t2 - t1, start_time=0.0, starts=previous.starts,
+        solve_time=t1 - t0, check_time=t2 - t1, start_time=previous.start_time, starts=previous.starts,
         clearance=previous.clearance, **figs,
     )
 
