@@ -376,8 +376,9 @@ class Plan:
                                   else f"{corner.radius_m * 1e3:.2f} mm") + f" ({corner.mode})"
             + (f"; sharp corners would need a loop time of {corner.sharp.min_feasible_loop_time_s:.3f} s"
                if corner.sharp else ""),
-            f"IK        max error {f('max_position_error_m', '.4f', 1e3)} mm, "
-            f"{f('max_axis_error_rad', '.4f', 180 / np.pi)} deg; "
+            f"IK        waypoints within {f('max_position_error_m', '.2g', 1e3, d=r['ik'])} mm, "
+            f"{f('max_axis_error_rad', '.2g', 180 / np.pi, d=r['ik'])} deg; exported samples within "
+            f"{f('max_position_error_m', '.4f', 1e3)} mm, {f('max_axis_error_rad', '.4f', 180 / np.pi)} deg; "
             f"{f('us_per_waypoint_total', '.0f', d=r['ik'])} us/pose",
             f"timing    cycle {f('cycle_time_s', '.2f')} s, polishing {f('polishing_time_s', '.2f')} s at loop time "
             f"{cell.process.loop_time:g} s; off the rate {f('time_share_off_rate', '.2f', 100)} % of polishing time "

@@ -25,7 +25,9 @@ def fk_errors(P, R, positions, axes):
     """Position [m] and axis [rad] errors of TCP positions ``P`` (n, 3) and rotations ``R`` (n, 3, 3)
     against poses (positions (n, 3) [m], axes (n, 3), normalised here)."""
     pe = np.linalg.norm(P - positions, axis=1)
-    ae = np.arccos(np.clip(np.sum(R[:, :, 2] * normalize(axes), axis=1), -1.0, 1.0))
+    z, a = R[:, :, 2], normalize(axes)
+    # the angle from its sine and cosine: exact near 0, where arccos of the cosine bottoms out at ~2e-8 rad
+    ae = np.arctan2(np.linalg.norm(np.cross(z, a), axis=1), np.sum(z * a, axis=1))
     return pe, ae
 
 
