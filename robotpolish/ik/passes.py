@@ -291,23 +291,23 @@ def _pass_start(ik: CellIK, pass_, q_previous, dt: float, samples_per_loop: int,
     return start, time.perf_counter() - t
 
 
-#: Gauss-Newton steps :func:`resolve_pass` takes at most; each one squares the error
+#: Gauss-Newton steps :func:`exact_poses` takes at most; each one squares the error
 NEWTON_STEPS = 4
-#: a Gauss-Newton step larger than this on any joint [rad] means the guess is not near: :func:`resolve_pass` declines
+#: a Gauss-Newton step larger than this on any joint [rad] means the guess is not near: :func:`exact_poses` declines
 NEWTON_MAX_STEP = 0.2
 
 
 def exact_poses(cell_model, P: np.ndarray, A: np.ndarray, Q0: np.ndarray):
     """Every waypoint's joints solved exactly from a nearby guess, by Gauss-Newton on all of them at
-    once: ``(Q (n, 6) [rad], TCP positions (n, 3) [m], rotations (n, 3, 3), steps)``, or None (a part
-    in hand or other joint types, a singular Jacobian, a step over :data:`NEWTON_MAX_STEP`).
+    once: ``(Q (n, 6) [rad], steps)``, or None (a part in hand or other joint types, a singular
+    Jacobian, a step over :data:`NEWTON_MAX_STEP`).
 
     Each waypoint's full pose is the target: the TCP position ``P`` and unit tool axis ``A`` (n, 3),
     and the spindle roll of the guess ``Q0`` there (its tcp x axis, projected normal to the axis), so
     the free rotation stays the guess's. The steps solve ``J dq = e`` with the tool Jacobians of
     :meth:`~robotpolish.model.CellModel.tcp_jacobians` (position error, and half the sum of the
     axes' cross products for the rotation), at most :data:`NEWTON_STEPS`: each squares the error.
-    The result may still miss where the guess was poor: the caller checks the errors.
+    The result may still miss where the guess was poor: :func:`_exact_checked` checks it.
     """
     Q = np.array(Q0, dtype=float)
     first = cell_model.tcp_jacobians(Q)
@@ -331,7 +331,25 @@ def exact_poses(cell_model, P: np.ndarray, A: np.ndarray, Q0: np.ndarray):
         if not np.all(np.isfinite(dq)) or np.abs(dq).max() > NEWTON_MAX_STEP:
             return None
         Q += dq
-    return Q, p, R, steps
+    return Q, steps
+
+
+def _exact_checked(ik: CellIK, P: np.ndarray, A: np.ndarray, guess: np.ndarray):
+    """:func:`exact_poses` from ``guess``, checked: ``(Q, position errors [m], axis errors [rad], TCP
+    rotations, steps)``, or None where it declines, a waypoint misses the accuracy or a configuration
+    is past a joint limit. The accuracy check is :meth:`~robotpolish.model.CellModel.tcp_poses` (the
+    FK kernel that checks itself against Pinocchio), not the solve's own figures."""
+    o = ik.options
+    exact = exact_poses(ik.cell_model, P, A, guess)
+    if exact is None:
+        return None
+    Q, steps = exact
+    T = ik.cell_model.tcp_poses(Q)
+    R = T[:, :3, :3]
+    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
+    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
+        return None
+    return Q, pe, ae, R, steps
 
 
 def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
@@ -345,22 +363,16 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
     elbow change) that ``previous`` does not have. The start's figures (branch, the candidates
     previewed, clearance, the search's time) are carried over from ``previous``: its start is kept.
     """
-    o = ik.options
     P = np.ascontiguousarray(pass_.positions, dtype=float)
     A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
     if len(P) != len(previous.q):
         return None
     t0 = time.perf_counter()
-    exact = exact_poses(ik.cell_model, P, A, previous.q)
+    exact = _exact_checked(ik, P, A, previous.q)
     if exact is None:
         return None
-    Q, _, _, steps = exact
+    Q, pe, ae, R, steps = exact
     t1 = time.perf_counter()
-    T = ik.cell_model.tcp_poses(Q)  # the accuracy check (the FK kernel checks itself against Pinocchio)
-    R = T[:, :3, :3]
-    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
-    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
-        return None
     figs = pass_figures(ik, Q, P, A, Q[0], previous.dt, pe, ae, R)
     if {e["kind"] for e in figs["events"]} - {e["kind"] for e in previous.events}:
         return None
@@ -375,10 +387,10 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
 
 def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offset, progress_total):
     """Placo follows every ``follow_stride``-th waypoint (and the last) at that many times ``dt``;
-    every waypoint is then solved exactly (:func:`exact_poses`) from the cubic spline through those
-    configurations in ``u``. ``(Q, positions, rotations, steps)``, or None: too few waypoints, or
-    a waypoint that the exact solve misses or puts past a joint limit (placo then follows them all)."""
-    o, n, k = ik.options, len(P), ik.options.follow_stride
+    every waypoint is then solved exactly from the cubic spline through those configurations in ``u``
+    (:func:`_exact_checked`: ``(Q, position errors, axis errors, rotations, steps)``), or None: too
+    few waypoints, or what :func:`_exact_checked` declines (placo then follows them all)."""
+    n, k = len(P), ik.options.follow_stride
     if k < 2 or n < 8 * k or ik.cell_model.in_hand:
         return None
     idx = np.unique(np.r_[np.arange(0, n, k), n - 1])
@@ -388,16 +400,7 @@ def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offse
     Qk, _ = ik.follow(P[idx], A[idx], x_ref, q0, dt * k, progress=progress, progress_offset=progress_offset,
                       progress_total=progress_total)
     guess = CubicSpline(np.asarray(u, float)[idx], Qk, axis=0)(np.asarray(u, float))
-    exact = exact_poses(ik.cell_model, P, A, guess)
-    if exact is None:
-        return None
-    Q, _, _, steps = exact
-    T = ik.cell_model.tcp_poses(Q)  # the accuracy check (the FK kernel checks itself against Pinocchio)
-    R = T[:, :3, :3]
-    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
-    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
-        return None
-    return Q, pe, ae, R, steps
+    return _exact_checked(ik, P, A, guess)
 
 
 #: waypoints from which :func:`solve_toolpath` solves the toolpath in two halves, one per core
