@@ -237,8 +237,7 @@ class CellModel:
                 out[a:b, :3, :3] = f.placement.rotation
                 out[a:b, :3, 3] = Ft
                 continue
-            np.matmul(FRt, R[jf], out=out[a:b, :3, :3].transpose(1, 2, 0))
-            np.add(p[jf], np.matmul(Ft, R[jf]), out=out[a:b, :3, 3].T)
+            _place(FRt, Ft, R[jf], p[jf], out[a:b, :3, :3].transpose(1, 2, 0), out[a:b, :3, 3].T)
         rows = np.unique(np.r_[0, n - 1, np.linspace(0, n - 1, 8).astype(int)])
         if np.abs(self._frame_poses_pinocchio(frame, Q[rows]) - out[rows]).max() > 1e-12:
             log.warning("vectorised forward kinematics disagree with Pinocchio; using Pinocchio row by row")
@@ -277,13 +276,13 @@ class CellModel:
                 ps[k][a:b] = p[k].T
         return Rs, ps
 
-    def tcp_jacobians(self, Q, jacobians: bool = True):
+    def tcp_jacobians(self, Q):
         """TCP poses and tool Jacobians of joint rows ``Q`` (n, 6) [rad], all rows at once, for a
-        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6) or None)``,
-        world frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows)
-        as Pinocchio's ``getFrameJacobian``: column ``k`` is ``(w_k x (p_tcp - p_k), w_k)`` with
-        ``w_k`` the joint's world axis (the frames of :func:`_compose`, chunk by chunk; without
-        ``jacobians`` only the poses). None for a part in hand or other joint types."""
+        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6))``, world
+        frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows) as
+        Pinocchio's ``getFrameJacobian``: column ``k`` is ``(w_k x (p_tcp - p_k), w_k)`` with ``w_k``
+        the joint's world axis (the frames of :func:`_compose`, chunk by chunk). None for a part in
+        hand or other joint types."""
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
         chain = None if self.in_hand else _revolute_chain(self.model)
         if chain is None:
@@ -292,36 +291,26 @@ class CellModel:
         f = m.frames[self.tcp_frame]
         jf = int(f.parentJoint)
         keep = _ancestors(m, jf)
-        FR, Ft = np.asarray(f.placement.rotation), np.asarray(f.placement.translation)
-        axes = {}
-        for k in keep:
-            name = m.joints[k].shortname()
-            axes[k] = _AXES[name].index(1.0) if name in _AXES else np.asarray(m.joints[k].extract().axis, float)
+        FRt, Ft = np.ascontiguousarray(f.placement.rotation.T), np.array(f.placement.translation)
         n = len(Q)
         P, R = np.empty((3, n)), np.empty((3, 3, n))
-        J6 = np.zeros((m.nv, 6, n)) if jacobians else None  # [column, row, waypoint]
+        J6 = np.zeros((m.nv, 6, n))  # [column, row, waypoint]
         QT = np.ascontiguousarray(Q.T)
         for a in range(0, n, _FK_CHUNK):
             b = min(n, a + _FK_CHUNK)
             Rk, pk = _compose(chain, QT[:, a:b], keep)
-            Rj = Rk[jf]  # (3, 3, c): Rj[r, col]
-            for col in range(3):
-                R[:, col, a:b] = Rj[:, 0] * FR[0, col] + Rj[:, 1] * FR[1, col] + Rj[:, 2] * FR[2, col]
-            pt = pk[jf] + Rj[:, 0] * Ft[0] + Rj[:, 1] * Ft[1] + Rj[:, 2] * Ft[2]
-            P[:, a:b] = pt
-            if not jacobians:
-                continue
+            _place(FRt, Ft, Rk[jf], pk[jf], R[:, :, a:b], P[:, a:b])
+            pt = P[:, a:b]
             for k in keep:
-                ax = axes[k]
-                w = (Rk[k][:, ax] if isinstance(ax, int)
-                     else Rk[k][:, 0] * ax[0] + Rk[k][:, 1] * ax[1] + Rk[k][:, 2] * ax[2])
+                _, iq, ax, skew = chain[k - 1][:4]
+                w = Rk[k][:, ax] if ax >= 0 else np.einsum("rkc,k->rc", Rk[k], skew[2])  # the world axis
                 r = pt - pk[k]
-                col = J6[m.joints[k].idx_v, :, a:b]
+                col = J6[iq, :, a:b]
                 col[0] = w[1] * r[2] - w[2] * r[1]
                 col[1] = w[2] * r[0] - w[0] * r[2]
                 col[2] = w[0] * r[1] - w[1] * r[0]
                 col[3:] = w
-        return P.T, R.transpose(2, 0, 1), None if J6 is None else J6.transpose(2, 1, 0)
+        return P.T, R.transpose(2, 0, 1), J6.transpose(2, 1, 0)
 
     def joint_steps(self, Q):
         """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:
@@ -570,7 +559,7 @@ _MIXED = ((1, 2), (2, 0), (0, 1))
 
 def _revolute_chain(m: pin.Model):
     """Per joint 1 .. njoints-1 of ``m``: (parent, q index, axis index 0/1/2 or -1 for another
-    axis, axis skew matrices ``(K^T, (K^2)^T)`` or None, placement rotation transposed (3, 3) or
+    axis, its skew matrices and the axis ``(K^T, (K^2)^T, a)`` or None, placement rotation transposed (3, 3) or
     None for the identity, placement rotation (3, 3), placement translation (3,) [m], index of
     its only nonzero coordinate or -1); None when a joint is not a one-coordinate revolute joint."""
     out = []
@@ -585,7 +574,7 @@ def _revolute_chain(m: pin.Model):
         else:
             a = np.asarray(j.extract().axis, dtype=float)
             K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            skew = (np.ascontiguousarray(K.T), np.ascontiguousarray((K @ K).T))
+            skew = (np.ascontiguousarray(K.T), np.ascontiguousarray((K @ K).T), a)
         J = m.jointPlacements[k]
         JR = np.array(J.rotation)
         t = np.array(J.translation)
@@ -653,10 +642,19 @@ def _compose(chain, QT: np.ndarray, keep: frozenset):
             Aj *= C
             Aj -= tmp  # c A_j - s A_i
         else:
-            Kt, K2t = skew
+            Kt, K2t, _ = skew
             A = A + S * np.matmul(Kt, A) + (1.0 - C) * np.matmul(K2t, A)
         R[k], p[k] = A, pk
     return R, p
+
+
+def _place(FRt: np.ndarray, Ft: np.ndarray, Rj: np.ndarray, pj: np.ndarray, R_out: np.ndarray,
+           p_out: np.ndarray) -> None:
+    """A frame's world rotations ``R_out`` (3, 3, c) and origins ``p_out`` (3, c) [m] from its joint's
+    (``Rj``, ``pj``, structure of arrays as :func:`_compose` gives them) and its placement on that
+    joint (rotation transposed ``FRt``, translation ``Ft``): ``R = Rj M``, ``p = pj + Rj t``."""
+    np.matmul(FRt, Rj, out=R_out)
+    np.add(pj, np.matmul(Ft, Rj), out=p_out)
 
 
 def _interference(s: SurfaceSpec, c, a, r, h, cm: CellModel) -> float:
