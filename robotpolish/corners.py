@@ -234,12 +234,21 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
     # (not at the pass's first and last sample, where the approach and the retract meet it)
     d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
                for i, q in quarters.items()}
+
+    def result(tp, jp, d, rate, rounds):
+        at = np.concatenate([d[i] for i in sorted(d)])
+        d_max, d_min = float(at.max()), float(at.min())
+        mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
+        log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp "
+                 "one", corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
+        return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
+                                      corner_radius(R, d_min), float(np.mean(np.concatenate(
+                                          [t_sharp[i] <= T for i in sorted(t_sharp)]))))
+
     if sharp.holds:  # every corner: the blend of one sample
         d = {i: d_floor[i] for i in geoms}
         tp, jp = solve(widths_of(d), previous=(tp, jp))
-        at = np.concatenate([d[i] for i in sorted(d)])
-        return tp, jp, CornerRounding("automatic", corner_radius(R, float(at.max())), float(at.max()), rate_of(jp),
-                                      sharp, (len(geoms),), float(at.min()), corner_radius(R, float(at.min())), 1.0)
+        return result(tp, jp, d, rate_of(jp), [len(geoms)])
     # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
     # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
     # of PROBE_WIDTHS; the median of its corners' ratios)
@@ -309,11 +318,4 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
         tp, jp = solve(widths_of(d), only=changed, previous=(tp, jp))
         rate, t_now = measure(jp)
         rounds.append(len(changed))
-    at = np.concatenate([d[i] for i in sorted(d)])
-    d_max, d_min = float(at.max()), float(at.min())
-    mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
-    log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp one",
-             corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
-    return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
-                                  corner_radius(R, d_min), float(np.mean(np.concatenate(
-                                      [t_sharp[i] <= T for i in sorted(t_sharp)]))))
+    return result(tp, jp, d, rate, rounds)
