@@ -14,8 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import yaml
-from conftest import CELLS, perturbed
+from conftest import CELLS, contact_cell, perturbed
 
 import robotpolish.analysis.contact as contact
 from robotpolish.analysis import ContactModel, ToolMotion, contact_map, surface_grid
@@ -26,20 +25,7 @@ FIELDS = ("removal", "dwell", "contact_time", "tool_wear")
 
 
 def _cell(tmp_path, part: str, direction: str = "x", process: dict | None = None):
-    cell = yaml.safe_load((CELLS / "plate.yaml").read_text())
-    cell["pattern"].update({"type": "spade", "samples_per_loop": 24})
-    cell["process"]["loop_time"] = 1.0
-    cell["process"].update(process or {})
-    if part == "plate":
-        cell["carrier"].update({"step_over": 8, "passes": 3, "direction": direction})
-    else:
-        cell["workpiece"] = {"pose": {"xyz": [700, 0, 50], "rpy": [0, 0, 20]},
-                             "surface": {"type": "cylinder", "radius": 150, "length": 80, "angle": 30}}
-        cell["carrier"] = {"type": "raster", "direction": direction, "step_over": 12, "passes": 3, "margin": 5}
-        cell["obstacles"] = []
-    path = tmp_path / f"{part}-{direction}.yaml"
-    path.write_text(yaml.safe_dump(cell, sort_keys=False))
-    return load_cell(path)
+    return contact_cell(tmp_path, part, direction, process, passes=3)
 
 
 def _reference(monkeypatch, motion, grid, tool, model):

@@ -23,8 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import yaml
-from conftest import CELLS, perturbed
+from conftest import contact_cell, perturbed
 
 import robotpolish.analysis.contact as contact
 from robotpolish.analysis import (
@@ -44,42 +43,13 @@ from robotpolish.analysis.densities import (
     _windows,
 )
 from robotpolish.analysis.motion import _carrier_table, _interp_rows
-from robotpolish.cell import load_cell
 from robotpolish.toolpath import build_toolpath
 
 RTOL = 1e-9
 
 
-def _cell(tmp_path, part: str, direction, process: dict | None = None):
-    """A small plate (``plate``; ``narrow``: 48 mm across, narrower than the tool's reach) or cylinder
-    cell, two passes."""
-    cell = yaml.safe_load((CELLS / "plate.yaml").read_text())
-    cell["pattern"].update({"type": "spade", "samples_per_loop": 24})
-    cell["process"]["loop_time"] = 1.0
-    cell["process"].update(process or {})
-    if part in ("plate", "narrow"):
-        cell["carrier"].update({"step_over": 8, "passes": 2, "direction": direction})
-        if part == "narrow":  # the tool overhangs the plate: footprints cut by its edges
-            cell["workpiece"]["surface"]["size"] = [120, 48]
-            cell["carrier"]["margin"] = 2
-    elif part == "sphere":  # a sphere cap: the general (node by node) stencil, areas not uniform
-        cell["workpiece"] = {"pose": {"xyz": [700, 0, 0]}, "surface": {"type": "sphere", "radius": 200, "angle": 25}}
-        cell["carrier"] = {"type": "raster", "direction": direction, "step_over": 12, "passes": 2, "margin": 5}
-        cell["obstacles"] = []
-    elif part == "knee":  # the knee condyle mesh: the general stencil
-        knee = yaml.safe_load((CELLS / "knee.yaml").read_text())
-        cell["workpiece"] = knee["workpiece"]
-        cell["workpiece"]["surface"]["file"] = str(CELLS / knee["workpiece"]["surface"]["file"])
-        cell["carrier"] = {**knee["carrier"], "direction": direction, "passes": 2}
-        cell["obstacles"] = []
-    else:
-        cell["workpiece"] = {"pose": {"xyz": [700, 0, 50], "rpy": [0, 0, 20]},
-                             "surface": {"type": "cylinder", "radius": 150, "length": 80, "angle": 30}}
-        cell["carrier"] = {"type": "raster", "direction": direction, "step_over": 12, "passes": 2, "margin": 5}
-        cell["obstacles"] = []
-    path = tmp_path / f"{part}.yaml"
-    path.write_text(yaml.safe_dump(cell, sort_keys=False))
-    return load_cell(path)
+def _cell(tmp_path, part: str, direction: str = "x", process: dict | None = None):
+    return contact_cell(tmp_path, part, direction, process, passes=2)
 
 
 def _brute_force(motion, grid, tool, model):
