@@ -2,6 +2,7 @@
 
 import json
 import re
+import shlex
 
 import pytest
 from conftest import CELLS
@@ -23,10 +24,6 @@ def _plan_figures(d):
     return d
 
 
-def _without_command(text: str) -> str:
-    return "\n".join(line for line in text.splitlines() if "robotpolish" not in line or "cell:" in line)
-
-
 _NUMBER = re.compile(r"-?\d+\.(\d+)")
 
 
@@ -34,8 +31,6 @@ def _first_difference(a: str, b: str) -> str | None:
     """The first line where two program texts differ by more than one unit of a number's last printed
     digit (the serial and forked runs may differ by rounding noise, which flips -0.00000 and the like)."""
     la, lb = a.splitlines(), b.splitlines()
-    if len(la) != len(lb):
-        return f"{len(la)} lines against {len(lb)}"
     for k, (x, y) in enumerate(zip(la, lb)):
         if x == y:
             continue
@@ -44,16 +39,19 @@ def _first_difference(a: str, b: str) -> str | None:
         for m, n in zip(_NUMBER.finditer(x), _NUMBER.finditer(y)):
             if abs(float(m[0]) - float(n[0])) > 1.01 * 10.0 ** -len(m[1]):
                 return f"line {k + 1}: {m[0]} against {n[0]} in {x!r}"
-    return None
+    return None if len(la) == len(lb) else f"{len(la)} lines against {len(lb)}"
 
 
 @pytest.fixture(scope="module")
 def knee_both(tmp_path_factory):
     root = tmp_path_factory.mktemp("api")
+    argv = ["plan", str(CELLS / "knee.yaml"), "-o", str(root / "cli")]
     p = rp.plan(CELLS / "knee.yaml")            # serial executor: everything in this process
     ok, metrics = p.ok, p.report["metrics"]
-    written = p.export(root / "lib")
-    status = main(["plan", str(CELLS / "knee.yaml"), "-o", str(root / "cli")])  # forked processes
+    # the programs quote the command that made them: the same one here, so that the headers compare
+    # too (a long path wraps the header's "made by" comment onto more lines)
+    written = p.export(root / "lib", command="robotpolish " + shlex.join(argv))
+    status = main(argv)  # forked processes
     return p, ok, metrics, written, status, root / "lib", root / "cli"
 
 
@@ -80,7 +78,7 @@ def test_notebook_script_writes_what_the_cli_writes(knee_both):
         elif name == "view.html":  # the meshcat scene's object ids are random
             assert a.stat().st_size == pytest.approx(b.stat().st_size, rel=1e-3)
         else:
-            assert _first_difference(_without_command(a.read_text()), _without_command(b.read_text())) is None, name
+            assert _first_difference(a.read_text(), b.read_text()) is None, name
 
 
 def test_plan_values_are_the_stage_values(knee_both):
@@ -147,3 +145,5 @@ def test_the_text_comparison_sees_a_changed_digit():
     assert "1.0003" in _first_difference(a, "G1 X1.0003 Y0.00000\nM30")
     assert _first_difference(a, "G0 X1.0000 Y-0.00000\nM30").startswith("line 1")
     assert _first_difference(a, a + "\nM2") == "2 lines against 3"
+    # a line more in the middle (a wrapped comment) is named where it starts
+    assert _first_difference("; made by: x\n" + a, "; made by: x\n; y\n" + a).startswith("line 2")
