@@ -96,6 +96,25 @@ def _timed(fn, *args):
     return value, time.perf_counter() - t
 
 
+def _beside_ik(cell: Cell, cell_model: CellModel) -> dict:
+    """What depends on the cell alone, made while the IK runs: the paper's ideal motion's contact
+    map, then the scene's geometry (the robot's visual meshes); each ``(value, seconds)``."""
+    return {"ideal": _timed(ideal_contact_map, cell), "scene": _timed(geometry_commands, cell_model)}
+
+
+class _Share:
+    """One value of a call that makes several (a dict): :meth:`result` is ``call.result()[name]``."""
+
+    def __init__(self, call, name: str):
+        self._call, self._name = call, name
+
+    def result(self):
+        return self._call.result()[self._name]
+
+    def cancel(self) -> None:
+        self._call.cancel()
+
+
 def _limits(motion: Motion) -> dict:
     robot, jl = motion.cell_model.robot, motion.limits
     return {"lower": robot.lower, "upper": robot.upper, "velocity": jl.velocity, "acceleration": jl.acceleration}
@@ -233,7 +252,7 @@ class Plan:
         self.motion = motion
         self.executor = executor if executor is not None else SerialExecutor()
         # calls started with the plan, beside the IK, each of (value, seconds): "ideal" (the ideal
-        # motion's contact map), when the executor has a second core
+        # motion's contact map) and "scene" (the view's geometry), when the executor has a second core
         self._early = dict(early or {})
         self.stage_seconds = motion.stage_seconds
         self._figures: dict[str, list[Figure]] = {}
@@ -673,9 +692,10 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         check_work(cell, cell_model.robot, work_limits)
         t_model = time.perf_counter() - t
         if executor is not None and executor.workers > 1:
-            # the paper's ideal motion depends on the cell alone: its contact map on the second core
-            # while this one builds the toolpath and its half of the IK
-            early = {"ideal": executor.submit(_timed, ideal_contact_map, cell)}
+            # the paper's ideal motion's contact map and the scene's geometry depend on the cell
+            # alone: on the second core while this one builds the toolpath and its half of the IK
+            call = executor.submit(_beside_ik, cell, cell_model)
+            early = {name: _Share(call, name) for name in ("ideal", "scene")}
         with one_blas_thread():  # as in every executor's calls: the same arithmetic, serial or forked
             motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
             motion = _search_before_failing(motion, progress, executor)

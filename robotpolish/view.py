@@ -339,7 +339,8 @@ def geometry_commands(cell_model) -> list[dict]:
     """The set_object and set_transform commands of every visual of the cell (robot meshes, tool,
     workpiece, obstacles): world-fixed ones under ``/meshcat/cell``, moving ones under their joint's
     node. Independent of the motion, and the costly part of a scene (the robot's meshes are
-    loaded here): ``Plan.export`` makes it in a task of its own, beside the checks."""
+    loaded here): ``robotpolish.plan`` makes it on the second core while the IK runs, after the
+    ideal contact map (else ``Plan.export`` makes it in a task of its own, beside the checks)."""
     model, vm = cell_model.model, cell_model.visual_model
     joint_path = _joint_paths(model)
     cmds = []
