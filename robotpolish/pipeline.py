@@ -38,10 +38,10 @@ from .analysis import (
 from .budget import WorkLimits, check_work
 from .cell import PATTERN_TYPES, Cell
 from .cell import load_cell as _load_cell
-from .checks import Verification, verify
+from .checks import Tolerances, Verification, verify
 from .errors import CellError, ExportError
 from .executors import SerialExecutor, Task, one_blas_thread, run_graph
-from .exporters import EXPORTERS, ProgramInfo, export_program, export_toolpath, loop_time_cap
+from .exporters import EXPORTERS, ProgramInfo, coarse_step_advice, export_program, export_toolpath, loop_time_cap
 from .exporters._common import check_language, write_all
 from .exporters.joint_csv import csv_text, json_text
 from .figures import Figure, analysis_figures, compare_figure, joint_figures, sweep_figure
@@ -195,8 +195,8 @@ def _program_checks(motion: Motion) -> dict[str, ProgramCheck]:
             continue
         sent = e.sent(traj, robot)
         same = len(sent.t) == len(traj.t) and np.array_equal(sent.q, traj.q) and np.allclose(sent.t[:-1], traj.t[:-1])
-        failures = () if same else \
-            tuple(verify(motion.cell_model, sent, motion.toolpath, limits=motion.limits).failures)
+        failures = () if same else tuple(verify(motion.cell_model, sent, motion.toolpath, limits=motion.limits,
+                                                tolerances=Tolerances(coverage_slack_s=traj.sample_time)).failures)
         out[fmt] = ProgramCheck(fmt, pred, not same, failures)
     return out
 
@@ -356,11 +356,18 @@ class Plan:
     def advise(self) -> list[Advice]:
         """The advice of the plan's figures (:func:`~robotpolish.analysis.advise`), each with the
         cell change that fixes it; a longer loop time only as far as the passes still fit the
-        program formats' pieces."""
+        program formats' pieces; and, for a program whose controller would stray from the path
+        because a long pass made it coarsen its step, the pass length that keeps the step (no
+        single cell key: the passes' length)."""
         m = self.motion
         cap = loop_time_cap(m.cell.export.formats, m.cell_model.robot, m.cell.export.sample_time,
                             max((p.loops for p in m.toolpath.passes), default=0))
-        return advise(self.analysis, m.cell, timing=m.program.metrics, corner=m.corner, loop_time_cap=cap)
+        out = advise(self.analysis, m.cell, timing=m.program.metrics, corner=m.corner, loop_time_cap=cap)
+        for fmt, pc in self.programs.items():
+            text = coarse_step_advice(fmt, pc.prediction, m.cell_model.robot, m.trajectory, m.cell.process.loop_time)
+            if text is not None:
+                out.append(Advice(text, f"programs.{fmt}.max_path_deviation_m"))
+        return out
 
     def compute(self, *names: str, progress=None) -> None:
         """Compute ``verification``, ``analysis`` and/or ``programs`` now, side by side on the executor."""

@@ -3,6 +3,7 @@ controller's program; the test suite's own parser reads it back to the joints of
 step is a whole number of controller periods, no pass is split, and the controller model predicts
 the TCP within 0.1 mm of the plan."""
 
+import re
 import sys
 from pathlib import Path
 
@@ -11,8 +12,11 @@ import pytest
 from conftest import CELLS
 
 import robotpolish
+from robotpolish.checks import Tolerances
+from robotpolish.checks.reach import _check_reach
 from robotpolish.cli import main
-from robotpolish.exporters import EXPORTERS
+from robotpolish.exporters import EXPORTERS, coarse_step_advice, krl
+from robotpolish.exporters._common import on_clock
 from robotpolish.robots import load_robot
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -70,3 +74,52 @@ def test_controller_model_keeps_the_default_cells_within_a_tenth_of_a_mm(cell):
         assert pred.ok and pred.max_path_deviation_m <= 1e-4, pred.line()
         assert 0.99 <= pred.min_amplitude_ratio <= 1.01, pred.line()
         assert pred.samples > 1000
+
+
+@pytest.fixture(scope="module")
+def kr16_long_passes():
+    """plate-kr16 at a loop time of 1.5 s: two 54 s passes, which KRL sends at 60 ms steps (five KSS
+    cycles) to fit each in one spline block, 0.21 mm off the path by its controller model."""
+    return robotpolish.plan(CELLS / "plate-kr16.yaml", loop_time=1.5)
+
+
+def test_samples_on_another_clock_cover_their_passes_to_a_step_of_each_clock(kr16_long_passes):
+    """A program's samples on another clock are labelled polishing only between two of the
+    trajectory's polishing samples: up to one step of each clock short of a pass end. The reach
+    check of such samples allows that (``coverage_slack_s``); without it, 8 of 24 steps failed."""
+    m = kr16_long_passes.motion
+    tr = m.trajectory
+    strict, slack = [], []
+    for ms in range(13, 61, 2):
+        sent = on_clock(tr, ms / 1000)
+        strict.append(_check_reach(m.cell_model, sent, m.toolpath, None, Tolerances()).ok)
+        slack.append(_check_reach(m.cell_model, sent, m.toolpath, None,
+                                  Tolerances(coverage_slack_s=tr.sample_time)).ok)
+    assert all(slack)
+    assert not all(strict)  # the situation the slack is for does arise
+    assert kr16_long_passes.programs["krl"].failures == ()
+
+
+def test_a_krl_program_coarsened_by_long_passes_is_advised_the_pass_length_that_holds(kr16_long_passes):
+    """The advice names the step whose predicted deviation (square law) is within the tolerance and
+    the pass length a spline block holds at it; the controller model at that step agrees."""
+    p = kr16_long_passes
+    m, robot = p.motion, p.motion.cell_model.robot
+    pc = p.programs["krl"]
+    assert not pc.prediction.ok and pc.prediction.step_s == pytest.approx(0.060)
+    advice = [a.text for a in p.advise() if a.figure == "programs.krl.max_path_deviation_m"]
+    assert len(advice) == 1
+    got = re.search(r"sent at (\d+) ms steps .* (\d+) ms steps \(about ([\d.]+) mm\) hold passes of at most "
+                    r"([\d.]+) s \((\d+) loops at 1.5 s\)", advice[0])
+    assert got, advice[0]
+    step, target, estimate, most, loops = int(got[1]), int(got[2]), float(got[3]), float(got[4]), int(got[5])
+    assert step == 60 and target % 12 == 0 and target < step
+    assert estimate <= 0.1 < estimate * ((target + 12) / target) ** 2  # the coarsest step the square law allows
+    assert most == pytest.approx(krl.pass_at_step(target / 1000), abs=0.05) and loops == int(most // 1.5)
+    # the controller model at that step (a block as long as the pass needs at it)
+    blocks = int(np.ceil(54.0 / (target / 1000))) + 2
+    at = krl.predict(m.trajectory, robot, m.cell_model.tcp_poses, 1e-4, max_segments=blocks)
+    assert at.step_s == pytest.approx(target / 1000)
+    assert at.max_path_deviation_m <= 1e-4
+    # an export at its own step, or one whose prediction holds, is advised nothing
+    assert coarse_step_advice("krl", at, robot, m.trajectory, 1.5) is None

@@ -40,6 +40,11 @@ class Tolerances:
             penetration that fails the collision check [m]; ``None``: reported only.
         process_samples_max: polishing samples at most on which the interference is evaluated
             (evenly subsampled above; mesh surfaces cost ~0.8 ms per evaluation).
+        coverage_slack_s: time [s] at each end of a pass that the samples may leave out beyond
+            one of their own steps. 0 for the planned trajectory; for a program's samples on
+            another clock, the trajectory's sample time (a new sample is labelled polishing only
+            between two of the trajectory's polishing samples, whose first and last lie up to one
+            step inside the pass).
     """
 
     position_m: float = 1e-5
@@ -54,6 +59,7 @@ class Tolerances:
     rate_share: float = 0.01
     process_excess_m: float | None = 1e-3
     process_samples_max: int = 500
+    coverage_slack_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -92,7 +92,8 @@ def _check_reach(cm, trajectory, toolpath, program, tol: Tolerances) -> CheckRes
             continue
         u = trajectory.u[pol][sel]
         covered = (u.min() - p.u[0], p.u[-1] - u.max())
-        du = trajectory.sample_time / max(toolpath.loop_time, 1e-12) * (1 + 1e-6)  # one sample at the rate
+        # one sample at the rate (and the slack of samples on another clock)
+        du = (trajectory.sample_time + tol.coverage_slack_s) / max(toolpath.loop_time, 1e-12) * (1 + 1e-6)
         if max(covered) > du or np.any(np.diff(u) < -1e-12):
             problems.append({"kind": "pass coverage", "pass": i,
                              "message": f"pass {i}: the trajectory covers u {u.min():.4g}..{u.max():.4g} of "

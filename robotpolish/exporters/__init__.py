@@ -32,11 +32,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from ..errors import ExportError
 from ..robots import RobotDefinition
 from ..trajectory import Trajectory
 from . import fanuc, joint_csv, krl, rapid, sinumerik, urscript
-from ._common import ProgramInfo, check_language
+from ._common import ProgramInfo, check_language, clock_step
 from .controller import TOLERANCE, ControllerPrediction
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
@@ -61,6 +63,9 @@ class Exporter:
         predictor: the controller model (:mod:`.controller`), or None.
         longest_pass: ``longest_pass(robot, sample_time) -> seconds``: the longest polishing pass
             one program piece holds (a pass is never split), or None when any pass fits.
+        pass_at_step: ``pass_at_step(step) -> seconds``: for a format that sends a long pass at
+            a coarser step instead (KRL: the step a pass needs to fit one piece), the longest
+            pass one piece holds at ``step``; None otherwise.
     """
 
     name: str
@@ -71,6 +76,7 @@ class Exporter:
     samples: Callable[..., Trajectory] | None = None
     predictor: Callable[..., ControllerPrediction] | None = None
     longest_pass: Callable[[RobotDefinition, float], float] | None = None
+    pass_at_step: Callable[[float], float] | None = None
 
     def export(self, trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
                out_dir: Path, **options) -> list[Path]:
@@ -104,7 +110,7 @@ EXPORTERS: dict[str, Exporter] = {
                  urscript.samples, urscript.predict),
         Exporter("krl", krl.LANGUAGE, krl.export,
                  "KUKA KRL .src/.dat, PTP_SPLINE of SPTP points timed by TIME_BLOCK", "trajectory",
-                 krl.samples, krl.predict),
+                 krl.samples, krl.predict, pass_at_step=krl.pass_at_step),
         Exporter("rapid", rapid.LANGUAGE, rapid.export,
                  "ABB RAPID module, jointtarget arrays and MoveAbsJ \\T", "trajectory",
                  rapid.samples, rapid.predict, rapid.longest_pass),
@@ -148,6 +154,36 @@ def loop_time_cap(formats, robot: RobotDefinition, sample_time: float, loops: in
     caps = [(e.longest_pass(robot, sample_time) / loops, f) for f in formats
             if (e := EXPORTERS.get(f)) is not None and e.longest_pass is not None and loops > 0]
     return min(caps) if caps else None
+
+
+def coarse_step_advice(fmt: str, prediction: ControllerPrediction, robot: RobotDefinition, trajectory: Trajectory,
+                       loop_time: float) -> str | None:
+    """What to do when a ``fmt`` program strays from the path because its longest pass made it take
+    a coarser step than the export's own (:attr:`Exporter.pass_at_step`): the controller cycles per
+    step that keep the deviation within the tolerance, taking it to grow as the step squared (a
+    spline through samples along a curve; on a KR16 cell 0.191 mm at 60 ms, 0.281 at 72, 0.367
+    at 84, 0.056 at 36 where the square law says 0.069), and the pass length [s, loops at
+    ``loop_time``] at which a piece holds that step. None when the prediction holds, the format
+    does not coarsen its step, or it did not here."""
+    e = EXPORTERS.get(fmt)
+    if e is None or e.pass_at_step is None or prediction.ok or prediction.max_path_deviation_m <= 0:
+        return None
+    step, dev, tol = prediction.step_s, prediction.max_path_deviation_m, prediction.tolerance_m
+    own = clock_step(robot, trajectory.sample_time, fmt)
+    if step <= own * (1 + 1e-9):
+        return None  # at its own step: the deviation has another cause
+    period = robot.controller.sample_time or own
+    cycles = int(np.floor(step * np.sqrt(tol / dev) / period + 1e-9))
+    target = min(max(cycles * period, own), step - period)
+    most = e.pass_at_step(target)
+    loops = int(np.floor(most / loop_time + 1e-9))
+    p = np.asarray(trajectory.pass_index)
+    longest = max((float(np.ptp(trajectory.t[p == k])) for k in np.unique(p[p >= 0])), default=0.0)
+    return (f"the {fmt} program is sent at {step * 1e3:.0f} ms steps so that its longest pass ({longest:.1f} s) "
+            f"fits one piece, and its controller is predicted {dev * 1e3:.3f} mm off the path (tolerance "
+            f"{tol * 1e3:.3f} mm); the deviation grows about as the step squared: {target * 1e3:.0f} ms steps "
+            f"(about {dev * (target / step) ** 2 * 1e3:.3f} mm) hold passes of at most {most:.1f} s ({loops} loops "
+            f"at {loop_time:g} s): shorten the passes (a longer loop time lengthens them)")
 
 
 def predict_program(fmt: str, trajectory: Trajectory, robot: RobotDefinition, tcp_poses,

@@ -105,15 +105,21 @@ def samples(trajectory: Trajectory, robot: RobotDefinition, max_segments: int = 
     """The trajectory on the KSS clock: the smallest whole multiple of the IPO cycle at which every
     pass fits one spline block of ``max_segments`` segments."""
     period = robot.controller.sample_time or trajectory.sample_time
+    k = max(1, int(round(trajectory.sample_time / period)))
     p = np.asarray(trajectory.pass_index)
     longest = 0.0
-    for k in np.unique(p[p >= 0]):
-        tk = trajectory.t[p == k]
+    for i in np.unique(p[p >= 0]):
+        tk = trajectory.t[p == i]
         longest = max(longest, float(tk[-1] - tk[0]))
-    k = max(1, int(round(trajectory.sample_time / period)))
     while (longest / (k * period)) + 2 > max_segments and k < 1000:
         k += 1
     return on_clock(trajectory, k * period)
+
+
+def pass_at_step(step: float, max_segments: int = MAX_SEGMENTS) -> float:
+    """The longest polishing pass [s] one spline block holds at ``step`` [s]: ``max_segments``
+    segments less the two around it. :func:`samples` takes the coarsest step a pass needs."""
+    return (max_segments - 2) * step
 
 
 def _pieces(sent: Trajectory, max_segments: int) -> list[tuple[int, int]]:
