@@ -110,7 +110,7 @@ def check_scale(cell: Cell, robot: RobotDefinition) -> None:
 
 def check_work(cell: Cell, robot: RobotDefinition, limits: WorkLimits = WorkLimits()) -> dict:
     """Estimate the work of ``cell`` and refuse it beyond ``limits`` (exit 2); returns the
-    estimate: ``passes``, ``poses``, ``samples``, ``grid_nodes``."""
+    estimate: ``passes``, ``poses``, ``samples``, ``grid_nodes``, ``longest_pass_loops``."""
     check_scale(cell, robot)
     flag = "; raise the limit with --max-poses / --max-samples if this is meant"
     surface = make_surface(cell.workpiece.surface, cell.length_scale)
@@ -143,4 +143,5 @@ def check_work(cell: Cell, robot: RobotDefinition, limits: WorkLimits = WorkLimi
     if nodes > limits.max_grid_nodes:
         raise _refuse(cell, "workpiece.surface", f"the analysis grid would have {nodes:,} nodes ({area:.3g} m² every "
                                                  f"{spacing * 1e3:.3g} mm); the limit is {limits.max_grid_nodes:,}")
-    return {"passes": len(geoms), "poses": poses, "samples": samples, "grid_nodes": nodes}
+    return {"passes": len(geoms), "poses": poses, "samples": samples, "grid_nodes": nodes,
+            "longest_pass_loops": max((g.loops for g in geoms), default=0)}

@@ -72,6 +72,28 @@ def check_formats(cell: Cell, robot) -> None:
             raise CellError(str(exc), cell.path, f"export.formats[{i}]") from None
 
 
+def check_pass_fits(cell: Cell, robot, loops: int) -> None:
+    """Fail fast (exit 2) when the longest pass, ``loops`` loops at the cell's loop time, lasts
+    longer than one piece of a requested program format holds at the export sample time (a pass
+    is never split): naming the loop time, sample time and pass length that would fit."""
+    lt, st = cell.process.loop_time, cell.export.sample_time
+    cap = loop_time_cap(cell.export.formats, robot, st, loops)
+    if cap is None or lt <= cap[0] * (1 + 1e-9):
+        return
+    fmt = cap[1]
+    holds = EXPORTERS[fmt].longest_pass
+    lasts = loops * lt
+    period = robot.controller.sample_time or st
+    wider = next((k * period for k in range(1, 100_001) if holds(robot, k * period) >= lasts), None)
+    raise CellError(
+        f"{fmt}: the longest pass ({loops} loops) lasts {lasts:.1f} s at a loop time of {lt:g} s, and one {fmt} "
+        f"program piece holds {holds(robot, st):.1f} s at export.sample_time {st:g} s; a pass is never split "
+        f"(the controller would stop on the part): a loop time of at most {cap[0]:.3f} s, or passes of at most "
+        f"{int(holds(robot, st) / lt)} loops"
+        + (f" (or export.sample_time {wider:g} s or more, whose path the controller model then checks)"
+           if wider is not None else ""), cell.path, "process.loop_time")
+
+
 def _jsonable(x):
     if hasattr(x, "to_json"):
         return _jsonable(x.to_json())
@@ -696,7 +718,8 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         if cell_model is None:
             cell_model = build_cell_model(cell)
         check_formats(cell, cell_model.robot)
-        check_work(cell, cell_model.robot, work_limits)
+        work = check_work(cell, cell_model.robot, work_limits)
+        check_pass_fits(cell, cell_model.robot, work["longest_pass_loops"])
         t_model = time.perf_counter() - t
         if executor is not None and executor.workers > 1:
             # the paper's ideal motion's contact map and the scene's geometry depend on the cell

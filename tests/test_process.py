@@ -16,6 +16,7 @@ from robotpolish.analysis.densities import ideal_outer_share, periodic_cv
 from robotpolish.analysis.summary import COVERING_CV_LIMIT
 from robotpolish.cell import load_cell
 from robotpolish.corners import corner_loop_times
+from robotpolish.errors import CellError
 from robotpolish.exporters import loop_time_cap, rapid
 from robotpolish.model import build_cell_model
 from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
@@ -248,3 +249,10 @@ def test_loop_time_advice_stops_where_a_pass_outgrows_the_program_piece(tmp_path
     assert long and all(not a.changes and "rapid program piece" in a.text for a in long)
     at_cap = rp.plan(load_cell(CELLS / "plate-irb4600.yaml", {"process.loop_time": np.floor(cap * 1e3) / 1e3}))
     assert at_cap.ok and (tmp_path / "program.mod") in at_cap.export(tmp_path)
+    # beyond the cap the cell is refused before any work (from the budget's pass lengths), with what would fit
+    with pytest.raises(CellError, match="process.loop_time") as err:
+        rp.plan(CELLS / "plate-irb4600.yaml", loop_time=1.5 * cap)
+    msg = str(err.value)
+    assert f"longest pass ({int(loops)} loops) lasts {loops * 1.5 * cap:.1f} s" in msg
+    assert f"loop time of at most {cap:.3f} s" in msg and f"at most {int(loops / 1.5)} loops" in msg
+    assert "export.sample_time 0.012 s or more" in msg  # 3 x 4 ms: 4998 x 12 ms holds the pass
