@@ -189,20 +189,31 @@ class ProgramCheck:
         resampled: whether the program holds other samples than the trajectory (another clock).
         failures: the checks the held samples fail (reach, limits, collision; empty: none),
             run only where they differ from the trajectory's.
+        error: why the program cannot be written (e.g. a pass longer than one program piece
+            holds), with ``prediction`` None; None when it can.
     """
 
     format: str
     prediction: object
     resampled: bool
     failures: tuple[str, ...] = ()
+    error: str | None = None
 
     @property
     def ok(self) -> bool:
-        return bool(self.prediction.ok) and not self.failures
+        return self.error is None and bool(self.prediction.ok) and not self.failures
+
+    def line(self) -> str:
+        """The summary's line for this program."""
+        if self.error is not None:
+            return f"{self.format}: cannot be written: {self.error}"
+        return self.prediction.line() + (f"; its samples on the controller's clock fail: {', '.join(self.failures)}"
+                                         if self.failures else "")
 
     def to_json(self) -> dict:
-        return {"ok": self.ok, "prediction": self.prediction.as_dict(), "summary": self.prediction.line(),
-                "resampled": self.resampled, "failures": list(self.failures)}
+        return {"ok": self.ok, "prediction": None if self.prediction is None else self.prediction.as_dict(),
+                "summary": self.line(), "resampled": self.resampled, "failures": list(self.failures),
+                "error": self.error}
 
 
 def _program_checks(motion: Motion) -> dict[str, ProgramCheck]:
@@ -211,8 +222,12 @@ def _program_checks(motion: Motion) -> dict[str, ProgramCheck]:
     robot, traj = motion.cell_model.robot, motion.trajectory
     for fmt in motion.cell.export.formats:
         e = EXPORTERS[fmt]
-        pred = e.predict(traj, robot, motion.cell_model.tcp_poses, motion.cell.export.controller_tolerance) \
-            if e.source == "trajectory" else None
+        try:
+            pred = e.predict(traj, robot, motion.cell_model.tcp_poses, motion.cell.export.controller_tolerance) \
+                if e.source == "trajectory" else None
+        except ExportError as exc:  # e.g. a pass the timing slowed beyond what one program piece holds
+            out[fmt] = ProgramCheck(fmt, None, False, error=str(exc))
+            continue
         if pred is None:
             continue
         sent = e.sent(traj, robot)
@@ -386,6 +401,8 @@ class Plan:
                             max((p.loops for p in m.toolpath.passes), default=0))
         out = advise(self.analysis, m.cell, timing=m.program.metrics, corner=m.corner, loop_time_cap=cap)
         for fmt, pc in self.programs.items():
+            if pc.prediction is None:
+                continue
             text = coarse_step_advice(fmt, pc.prediction, m.cell_model.robot, m.trajectory, m.cell.process.loop_time)
             if text is not None:
                 out.append(Advice(text, f"programs.{fmt}.max_path_deviation_m"))
@@ -454,9 +471,7 @@ class Plan:
                 t["alternative"] if t.get("skipped") else
                 f"{t['alternative']} (clearance {t.get('min_clearance_mm', float('nan')):.1f} mm)" for t in tried[:4]))
         for fmt, pc in self.programs.items():
-            lines.append(f"  program {fmt}: {pc.prediction.line()}"
-                         + (f"; its samples on the controller's clock fail: {', '.join(pc.failures)}"
-                            if pc.failures else ""))
+            lines.append(f"  program {fmt}: {pc.line()}")
         lines += [f"  timing: {w}" for w in r["timing"]["warnings"]]
         lines += [f"  advice: {a}" for a in r.get("advice", [])]
         return lines

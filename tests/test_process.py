@@ -20,6 +20,8 @@ from robotpolish.errors import CellError
 from robotpolish.exporters import loop_time_cap, rapid
 from robotpolish.model import build_cell_model
 from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
+from robotpolish.pipeline import Plan
+from robotpolish.planner import plan_motion
 from robotpolish.timing import max_uniform_rate, pass_spline
 from robotpolish.toolpath import build_toolpath, pass_geometries
 
@@ -256,3 +258,21 @@ def test_loop_time_advice_stops_where_a_pass_outgrows_the_program_piece(tmp_path
     assert f"longest pass ({int(loops)} loops) lasts {loops * 1.5 * cap:.1f} s" in msg
     assert f"loop time of at most {cap:.3f} s" in msg and f"at most {int(loops / 1.5)} loops" in msg
     assert "export.sample_time 0.012 s or more" in msg  # 3 x 4 ms: 4998 x 12 ms holds the pass
+
+
+def test_a_program_that_cannot_hold_a_pass_fails_its_check_and_the_rest_is_written(tmp_path):
+    """Below the budget's refusal (which ``plan`` makes up front for this loop time), a RAPID
+    program that cannot hold a pass is a failed program check, with its reason; the plan's
+    report, view and CSVs are written, the programs not."""
+    cell = load_cell(CELLS / "plate-irb4600.yaml", {"process.loop_time": 1.6})  # the cap is ~1.11 s
+    p = Plan(plan_motion(cell))
+    pc = p.programs["rapid"]
+    assert pc.prediction is None and "needs more than 5000 steps" in pc.error
+    assert not p.ok and "program.rapid" in p.failures
+    assert any("program rapid: rapid: cannot be written: rapid: pass 0 needs more than 5000 steps" in line
+               for line in p.summary())
+    names = {w.name for w in p.export(tmp_path / "out")}
+    assert {"report.json", "report.html", "view.html", "joints.csv", "toolpath.csv"} <= names
+    assert not any(n.startswith("program.") for n in names)
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["checks"]["programs"]["details"]["rapid"]["error"] == pc.error
