@@ -277,30 +277,36 @@ class CellModel:
         return Rs, ps
 
     def tcp_jacobians(self, Q):
-        """TCP poses and tool Jacobians of joint rows ``Q`` (n, 6) [rad], all rows at once, for a
-        tool on the flange: ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6))``, world
-        frame, ``J`` LOCAL_WORLD_ALIGNED (linear rows [m/rad] at the TCP, then angular rows) as
-        Pinocchio's ``getFrameJacobian``: column ``k`` is ``(w_k x (p_tcp - p_k), w_k)`` with ``w_k``
-        the joint's world axis (the frames of :func:`_compose`, chunk by chunk). None for a part in
-        hand or other joint types."""
+        """TCP poses and tool Jacobians of joint rows ``Q`` (n, 6) [rad], all rows at once:
+        ``(positions (n, 3) [m], rotations (n, 3, 3), J (n, 6, 6))`` in the toolpath frame (as
+        :meth:`tcp_poses`), ``J`` LOCAL_WORLD_ALIGNED there (linear rows [m/rad] at the TCP, then
+        angular rows); None for other joint types.
+
+        Tool on the flange: world frame, as Pinocchio's ``getFrameJacobian``: column ``k`` is
+        ``(w_k x (p_tcp - p_k), w_k)`` with ``w_k`` the joint's world axis (the frames of
+        :func:`_compose`, chunk by chunk). Part in hand: the fixed TCP seen from the moving part
+        frame ``(R_p, p_p)``, ``r = R_p^T (p_tcp - p_p)``, ``R = R_p^T R_tcp``; the part's point at
+        the TCP moves with ``w_k x (p_tcp - p_k)``, so the TCP moves in the part frame with the
+        opposite, column ``k`` being ``-R_p^T (w_k x (p_tcp - p_k), w_k)``."""
         Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=float)
-        chain = None if self.in_hand else _revolute_chain(self.model)
+        chain = _revolute_chain(self.model)
         if chain is None:
             return None
         m = self.model
-        f = m.frames[self.tcp_frame]
+        f = m.frames[self.part_frame if self.in_hand else self.tcp_frame]  # the frame that moves
         jf = int(f.parentJoint)
         keep = _ancestors(m, jf)
         FRt, Ft = np.ascontiguousarray(f.placement.rotation.T), np.array(f.placement.translation)
         n = len(Q)
         P, R = np.empty((3, n)), np.empty((3, 3, n))
         J6 = np.zeros((m.nv, 6, n))  # [column, row, waypoint]
+        tool = m.frames[self.tcp_frame].placement if self.in_hand else None  # the fixed TCP in the world
         QT = np.ascontiguousarray(Q.T)
         for a in range(0, n, _FK_CHUNK):
             b = min(n, a + _FK_CHUNK)
             Rk, pk = _compose(chain, QT[:, a:b], keep)
             _place(FRt, Ft, Rk[jf], pk[jf], R[:, :, a:b], P[:, a:b])
-            pt = P[:, a:b]
+            pt = P[:, a:b] if tool is None else np.array(tool.translation)[:, None]
             for k in keep:
                 _, iq, ax, skew = chain[k - 1][:4]
                 w = Rk[k][:, ax] if ax >= 0 else np.einsum("rkc,k->rc", Rk[k], skew[2])  # the world axis
@@ -310,7 +316,15 @@ class CellModel:
                 col[1] = w[2] * r[0] - w[0] * r[2]
                 col[2] = w[0] * r[1] - w[1] * r[0]
                 col[3:] = w
-        return P.T, R.transpose(2, 0, 1), J6.transpose(2, 1, 0)
+        J = J6.transpose(2, 1, 0)
+        if tool is None:
+            return P.T, R.transpose(2, 0, 1), J
+        RpT = R.transpose(2, 1, 0)  # (n, 3, 3): the part frame's rotations, transposed
+        r = np.einsum("nij,nj->ni", RpT, tool.translation[None, :] - P.T)
+        Jr = np.empty_like(J)
+        Jr[:, :3] = -(RpT @ J[:, :3])
+        Jr[:, 3:] = -(RpT @ J[:, 3:])
+        return r, RpT @ tool.rotation, Jr
 
     def joint_steps(self, Q):
         """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:

@@ -31,6 +31,27 @@ def test_tool_jacobians_are_pinocchios(name):
         assert np.abs(data.oMf[frame].rotation - R[k]).max() < 1e-12
 
 
+def test_part_in_hand_jacobians_are_the_fixed_tool_seen_from_the_moving_part():
+    """Part in hand: the TCP in the part frame and its Jacobian there, against Pinocchio's part-frame
+    Jacobian (the tool stands still: the TCP moves opposite to the part's point under it)."""
+    cm = build_cell_model(load_cell(CELLS / "knee-in-hand.yaml"))
+    Q = cm.home + np.random.default_rng(4).uniform(-1.0, 1.0, size=(40, cm.model.nq))
+    p, R, J = cm.tcp_jacobians(Q)
+    T = cm.tcp_poses(Q)
+    assert np.abs(T[:, :3, 3] - p).max() < 1e-12 and np.abs(T[:, :3, :3] - R).max() < 1e-12
+    model, tool = cm.model, cm.tool_world
+    data = model.createData()
+    for k, q in enumerate(Q):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        Jp = pin.getFrameJacobian(model, data, cm.part_frame, pin.LOCAL_WORLD_ALIGNED)  # at the part origin
+        Mp = data.oMf[cm.part_frame]
+        lever = tool[:3, 3] - Mp.translation
+        v = Jp[:3] + np.cross(Jp[3:].T, lever).T  # the part's point at the TCP
+        want = -np.vstack([Mp.rotation.T @ v, Mp.rotation.T @ Jp[3:]])
+        assert np.abs(want - J[k]).max() < 1e-12
+
+
 @pytest.fixture(scope="module")
 def knee_sharp_and_blended():
     cell = load_cell(CELLS / "knee.yaml")

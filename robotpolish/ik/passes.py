@@ -299,8 +299,8 @@ NEWTON_MAX_STEP = 0.2
 
 def exact_poses(cell_model, P: np.ndarray, A: np.ndarray, Q0: np.ndarray):
     """Every waypoint's joints solved exactly from a nearby guess, by Gauss-Newton on all of them at
-    once: ``(Q (n, 6) [rad], steps)``, or None (a part in hand or other joint types, a singular
-    Jacobian, a step over :data:`NEWTON_MAX_STEP`).
+    once: ``(Q (n, 6) [rad], steps)``, or None (other joint types, a singular Jacobian, a step over
+    :data:`NEWTON_MAX_STEP`).
 
     Each waypoint's full pose is the target: the TCP position ``P`` and unit tool axis ``A`` (n, 3),
     and the spindle roll of the guess ``Q0`` there (its tcp x axis, projected normal to the axis), so
@@ -391,7 +391,7 @@ def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offse
     (:func:`_exact_checked`: ``(Q, position errors, axis errors, rotations, steps)``), or None: too
     few waypoints, or what :func:`_exact_checked` declines (placo then follows them all)."""
     n, k = len(P), ik.options.follow_stride
-    if k < 2 or n < 8 * k or ik.cell_model.in_hand:
+    if k < 2 or n < 8 * k:
         return None
     idx = np.unique(np.r_[np.arange(0, n, k), n - 1])
     if progress is not None:  # in the pass's own waypoints
