@@ -496,6 +496,8 @@ class Plan:
         info = self.program_info(command, ok)
         for fmt in formats or self.cell.export.formats:
             e = EXPORTERS[fmt]
+            if fmt in self.programs and self.programs[fmt].error is not None:
+                continue  # cannot be written, forced or not (the summary and report.json say why)
             if e.source == "toolpath":
                 loops = sum(p.loops for p in self.toolpath.passes)
                 written += export_toolpath(fmt, self.toolpath, self.cell,

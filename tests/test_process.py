@@ -276,3 +276,7 @@ def test_a_program_that_cannot_hold_a_pass_fails_its_check_and_the_rest_is_writt
     assert not any(n.startswith("program.") for n in names)
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["checks"]["programs"]["details"]["rapid"]["error"] == pc.error
+    # forced: the other formats' programs, marked UNVERIFIED; not the one that cannot be written
+    forced = {w.name for w in p.export(tmp_path / "forced", force=True)}
+    assert "trajectory.json" in forced and "program.mod" not in forced
+    assert '"verified": false' in (tmp_path / "forced" / "trajectory.json").read_text()
