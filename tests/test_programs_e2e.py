@@ -116,6 +116,8 @@ def test_a_krl_program_coarsened_by_long_passes_is_advised_the_pass_length_that_
     assert step == 60 and target % 12 == 0 and target < step
     assert estimate <= 0.1 < estimate * ((target + 12) / target) ** 2  # the coarsest step the square law allows
     assert most == pytest.approx(krl.pass_at_step(target / 1000), abs=0.05) and loops == int(most // 1.5)
+    shorter = float(re.search(r"or the loop time to at most ([\d.]+) s", advice[0])[1])
+    assert shorter == pytest.approx(1.5 * krl.pass_at_step(target / 1000) / 54.0, abs=1e-3)  # the 54 s pass in that
     # the controller model at that step (a block as long as the pass needs at it)
     blocks = int(np.ceil(54.0 / (target / 1000))) + 2
     at = krl.predict(m.trajectory, robot, m.cell_model.tcp_poses, 1e-4, max_segments=blocks)

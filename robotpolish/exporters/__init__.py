@@ -183,7 +183,9 @@ def coarse_step_advice(fmt: str, prediction: ControllerPrediction, robot: RobotD
             f"fits one piece, and its controller is predicted {dev * 1e3:.3f} mm off the path (tolerance "
             f"{tol * 1e3:.3f} mm); the deviation grows about as the step squared: {target * 1e3:.0f} ms steps "
             f"(about {dev * (target / step) ** 2 * 1e3:.3f} mm) hold passes of at most {most:.1f} s ({loops} loops "
-            f"at {loop_time:g} s): shorten the passes (a longer loop time lengthens them)")
+            f"at {loop_time:g} s): shorten the passes, or the loop time to at most "
+            f"{np.floor(loop_time * most / longest * 1e3) / 1e3:.3f} s where the robot holds that rate (the "
+            "controller model then checks its path: it moves faster)")
 
 
 def predict_program(fmt: str, trajectory: Trajectory, robot: RobotDefinition, tcp_poses,
