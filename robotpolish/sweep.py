@@ -423,6 +423,8 @@ def sweep(cell_path, sets: Iterable[tuple[str, list]], out, *, engine: str = "au
             t = time.perf_counter()
             for i, row in eng.map(plan_row, items, label="sweep"):
                 rows[i].update(row)
+                if isinstance(rows[i].get("error"), str):  # the cell file where it will be, not the temporary one
+                    rows[i]["error"] = rows[i]["error"].replace(str(tmp), str(out))
                 if on_row is not None:
                     on_row(rows[i])
             seconds = time.perf_counter() - t

@@ -118,3 +118,15 @@ def test_sweep_of_a_part_in_hand_cell(tmp_path):
     assert cell.workpiece.in_hand and cell.tool.fixed and cell.pattern.type == "spade"
     table = rp.compare(cell, patterns=("trochoid", "spade"))
     assert [row["checks"] for row in table.rows] == ["ok", "ok"]
+
+
+def test_a_variant_that_cannot_be_planned_is_a_row_naming_its_cell_file(tmp_path):
+    """plate-irb4600 at 1.5 s per loop: its passes outgrow one RAPID piece, refused before any work;
+    the sweep goes on, and the row's error names the variant file in the written folder."""
+    out = tmp_path / "sweep"
+    r = sweep("cells/plate-irb4600.yaml", [("carrier.passes", [1]), ("process.loop_time", [0.8, 1.5])], out,
+              engine="serial")
+    assert r.ok == 1 and r.rows[0]["ok"] is True
+    err = r.rows[1]["error"]
+    assert err.startswith(f"CellError: {out / 'cells' / 'v002.yaml'}: process.loop_time: rapid: the longest pass")
+    assert (out / "cells" / "v002.yaml").is_file()
