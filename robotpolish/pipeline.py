@@ -91,7 +91,7 @@ def check_pass_fits(cell: Cell, robot, loops: int) -> None:
         f"(the controller would stop on the part): a loop time of at most {cap[0]:.3f} s, or passes of at most "
         f"{int(holds(robot, st) / lt)} loops"
         + (f" (or export.sample_time {wider:g} s or more, whose path the controller model then checks)"
-           if wider is not None else ""), cell.path, "process.loop_time")
+           if wider is not None else ""), cell.path, "process.loop_time", cell.lines.get("process.loop_time"))
 
 
 def _jsonable(x):

@@ -63,7 +63,7 @@ from .figures import placement_figure
 from .ik import reach_report, solve_toolpath
 from .model import build_cell_model
 from .outputs import check_output, output_dir
-from .pipeline import load_cell
+from .pipeline import check_pass_fits, load_cell
 from .planner import plan_motion, screen_motion
 from .robots import flange_reach, kinematics_only, load_robot
 from .surfaces import make_surface
@@ -319,6 +319,9 @@ def place(cell_path, out, *, move: str = "part", region: dict | None = None, car
 
     # the toolpath's points, in the part frame (and the world frame as given)
     tp = build_toolpath(cell)
+    # a pass longer than one program piece holds fails wherever the part stands: said once, before the search
+    check_pass_fits(cell, load_robot(cell.robot.model, cell.path.parent if cell.path else None),
+                    int(max((p.loops for p in tp.passes), default=0)))
     P = np.vstack([p.positions for p in tp.passes])
     if len(P) > REACH_POINTS:
         P = P[np.unique(np.linspace(0, len(P) - 1, REACH_POINTS).astype(int))]

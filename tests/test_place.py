@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 import yaml
+from conftest import CELLS
 
 import robotpolish as rp
 from robotpolish.cli import main
@@ -122,3 +123,17 @@ def test_a_fixed_tool_out_of_reach_gets_a_placement_that_plans(far_tool, tmp_pat
     assert math.isclose(near["reach_margin"], by[700.0, 0.0]["reach_margin"], abs_tol=1e-6)
     placed = yaml.safe_load((tmp_path / "robot" / "placed.yaml").read_text())
     assert placed["robot"]["base"]["xyz"] == [1500.0, 0.0, 0.0] and placed["tool"]["pose"]["xyz"] == [2200, 0, 400]
+
+
+def test_a_pass_no_program_piece_holds_is_refused_before_the_search(tmp_path):
+    """Wherever the part stands, a pass longer than one RAPID piece holds fails: ``place`` says so
+    once, naming the key and line, before screening any candidate (and writes nothing)."""
+    text = (CELLS / "plate-irb4600.yaml").read_text()
+    cell = tmp_path / "slow.yaml"
+    cell.write_text(text.replace("loop_time: 0.5", "loop_time: 1.5"))
+    assert "loop_time: 1.5" in cell.read_text()
+    line = next(i for i, s in enumerate(cell.read_text().splitlines(), 1) if "loop_time: 1.5" in s)
+    with pytest.raises(CellError, match="the longest pass") as err:
+        place(cell, tmp_path / "out")
+    assert err.value.key == "process.loop_time" and err.value.line == line
+    assert not (tmp_path / "out").exists()
