@@ -128,5 +128,6 @@ def test_a_variant_that_cannot_be_planned_is_a_row_naming_its_cell_file(tmp_path
               engine="serial")
     assert r.ok == 1 and r.rows[0]["ok"] is True
     err = r.rows[1]["error"]
-    assert err.startswith(f"CellError: {out / 'cells' / 'v002.yaml'}: process.loop_time: rapid: the longest pass")
-    assert (out / "cells" / "v002.yaml").is_file()
+    variant = out / "cells" / "v002.yaml"
+    line = next(i for i, s in enumerate(variant.read_text().splitlines(), 1) if "{loop_time: 1.5" in s)
+    assert err.startswith(f"CellError: {variant}:{line}: process.loop_time: rapid: the longest pass")
