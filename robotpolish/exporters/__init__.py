@@ -38,7 +38,7 @@ from ..errors import ExportError
 from ..robots import RobotDefinition
 from ..trajectory import Trajectory
 from . import fanuc, joint_csv, krl, rapid, sinumerik, urscript
-from ._common import ProgramInfo, check_language, clock_step
+from ._common import ProgramInfo, check_language, clock_step, longest_pass_time
 from .controller import TOLERANCE, ControllerPrediction
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
@@ -177,8 +177,7 @@ def coarse_step_advice(fmt: str, prediction: ControllerPrediction, robot: RobotD
     target = min(max(cycles * period, own), step - period)
     most = e.pass_at_step(target)
     loops = int(np.floor(most / loop_time + 1e-9))
-    p = np.asarray(trajectory.pass_index)
-    longest = max((float(np.ptp(trajectory.t[p == k])) for k in np.unique(p[p >= 0])), default=0.0)
+    longest = longest_pass_time(trajectory)
     return (f"the {fmt} program is sent at {step * 1e3:.0f} ms steps so that its longest pass ({longest:.1f} s) "
             f"fits one piece, and its controller is predicted {dev * 1e3:.3f} mm off the path (tolerance "
             f"{tol * 1e3:.3f} mm); the deviation grows about as the step squared: {target * 1e3:.0f} ms steps "

@@ -458,6 +458,12 @@ def hermite5_derivatives(t, q, qd, qdd, tq):
     return d / h, dd / (h * h)
 
 
+def longest_pass_time(trajectory: Trajectory) -> float:
+    """The longest polishing pass of ``trajectory``, its first to its last sample [s] (0 without one)."""
+    p = np.asarray(trajectory.pass_index)
+    return max((float(np.ptp(trajectory.t[p == k])) for k in np.unique(p[p >= 0])), default=0.0)
+
+
 def on_clock(trajectory: Trajectory, step: float) -> Trajectory:
     """The trajectory as a controller with period ``step`` [s] runs it: samples every ``step``
     (quintic Hermite through the given samples, :func:`hermite5`, where ``step`` is not the

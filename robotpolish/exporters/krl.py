@@ -70,6 +70,7 @@ from ._common import (
     comment_lines,
     controller_joints,
     format_rows,
+    longest_pass_time,
     on_clock,
     rest_cuts,
     step_times,
@@ -106,11 +107,7 @@ def samples(trajectory: Trajectory, robot: RobotDefinition, max_segments: int = 
     pass fits one spline block of ``max_segments`` segments."""
     period = robot.controller.sample_time or trajectory.sample_time
     k = max(1, int(round(trajectory.sample_time / period)))
-    p = np.asarray(trajectory.pass_index)
-    longest = 0.0
-    for i in np.unique(p[p >= 0]):
-        tk = trajectory.t[p == i]
-        longest = max(longest, float(tk[-1] - tk[0]))
+    longest = longest_pass_time(trajectory)
     while (longest / (k * period)) + 2 > max_segments and k < 1000:
         k += 1
     return on_clock(trajectory, k * period)
