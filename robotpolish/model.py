@@ -198,13 +198,16 @@ class CellModel:
         if not self.in_hand:
             return self.frame_poses(self.tcp_frame, Q)
         P = self.frame_poses(self.part_frame, Q)
-        T = self.model.frames[self.tcp_frame].placement.homogeneous
-        Rt = P[:, :3, :3].transpose(0, 2, 1)
         out = np.zeros_like(P)
-        out[:, :3, :3] = Rt @ T[:3, :3]
-        out[:, :3, 3] = np.einsum("nij,nj->ni", Rt, T[:3, 3] - P[:, :3, 3])
+        out[:, :3, 3], out[:, :3, :3] = self._tool_seen_from_part(P[:, :3, :3].transpose(0, 2, 1), P[:, :3, 3])
         out[:, 3, 3] = 1.0
         return out
+
+    def _tool_seen_from_part(self, RpT: np.ndarray, pp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fixed TCP (part in hand) in the part frames of world rotations ``RpT`` (n, 3, 3),
+        transposed, and origins ``pp`` (n, 3) [m]: ``(R_p^T (p_tcp - p_p) (n, 3), R_p^T R_tcp (n, 3, 3))``."""
+        tool = self.model.frames[self.tcp_frame].placement
+        return np.einsum("nij,nj->ni", RpT, tool.translation[None, :] - pp), RpT @ tool.rotation
 
     def world_tcp_poses(self, Q) -> np.ndarray:
         """(n, 4, 4) TCP poses in the world frame for joint rows ``Q`` (n, 6) [rad] (the fixed
@@ -300,13 +303,14 @@ class CellModel:
         n = len(Q)
         P, R = np.empty((3, n)), np.empty((3, 3, n))
         J6 = np.zeros((m.nv, 6, n))  # [column, row, waypoint]
-        tool = m.frames[self.tcp_frame].placement if self.in_hand else None  # the fixed TCP in the world
+        # the point the columns are taken at: the TCP on the flange, or the fixed TCP in the world
+        fixed = np.array(m.frames[self.tcp_frame].placement.translation)[:, None] if self.in_hand else None
         QT = np.ascontiguousarray(Q.T)
         for a in range(0, n, _FK_CHUNK):
             b = min(n, a + _FK_CHUNK)
             Rk, pk = _compose(chain, QT[:, a:b], keep)
             _place(FRt, Ft, Rk[jf], pk[jf], R[:, :, a:b], P[:, a:b])
-            pt = P[:, a:b] if tool is None else np.array(tool.translation)[:, None]
+            pt = P[:, a:b] if fixed is None else fixed
             for k in keep:
                 _, iq, ax, skew = chain[k - 1][:4]
                 w = Rk[k][:, ax] if ax >= 0 else np.einsum("rkc,k->rc", Rk[k], skew[2])  # the world axis
@@ -317,14 +321,13 @@ class CellModel:
                 col[2] = w[0] * r[1] - w[1] * r[0]
                 col[3:] = w
         J = J6.transpose(2, 1, 0)
-        if tool is None:
+        if fixed is None:
             return P.T, R.transpose(2, 0, 1), J
         RpT = R.transpose(2, 1, 0)  # (n, 3, 3): the part frame's rotations, transposed
-        r = np.einsum("nij,nj->ni", RpT, tool.translation[None, :] - P.T)
         Jr = np.empty_like(J)
         Jr[:, :3] = -(RpT @ J[:, :3])
         Jr[:, 3:] = -(RpT @ J[:, 3:])
-        return r, RpT @ tool.rotation, Jr
+        return (*self._tool_seen_from_part(RpT, P.T), Jr)
 
     def joint_steps(self, Q):
         """How far every joint frame moves between consecutive joint rows ``Q`` (n, nq) [rad]:
