@@ -86,11 +86,10 @@ def check_pass_fits(cell: Cell, robot, loops: int) -> None:
     period = robot.controller.sample_time or st
     wider = next((k * period for k in range(1, 100_001) if holds(robot, k * period) >= lasts), None)
     raise CellError(
-        f"{fmt}: the longest pass ({loops} loops) lasts {lasts:.1f} s at a loop time of {lt:g} s, and one {fmt} "
-        f"program piece holds {holds(robot, st):.1f} s at export.sample_time {st:g} s; a pass is never split "
-        f"(the controller would stop on the part): a loop time of at most {cap[0]:.3f} s, or passes of at most "
-        f"{int(holds(robot, st) / lt)} loops"
-        + (f" (or export.sample_time {wider:g} s or more, whose path the controller model then checks)"
+        f"{fmt}: the longest pass ({loops} loops) lasts {lasts:.1f} s at {lt:g} s per loop; one {fmt} program "
+        f"piece holds {holds(robot, st):.1f} s at export.sample_time {st:g} s; a pass is never split. Use a loop time "
+        f"of at most {cap[0]:.3f} s, passes of at most {int(holds(robot, st) / lt)} loops"
+        + (f", or export.sample_time {wider:g} s or more"
            if wider is not None else ""), cell.path, "process.loop_time", cell.lines.get("process.loop_time"))
 
 
