@@ -1,10 +1,30 @@
-"""The vectorised CSV formatting (joints.csv, toolpath.csv) is byte-identical to Python's ``%``."""
+"""The text of every CSV and program (``format_rows``) is byte-identical to Python's ``%``, from the C
+formatter (``robotpolish/_ctext.c``) and from the numpy one it falls back to."""
+
+import os
 
 import numpy as np
 import pytest
 
+from robotpolish.exporters import _common
 from robotpolish.exporters._common import format_rows
 from robotpolish.exporters.joint_csv import fixed_columns_text
+
+_C = _common._c_format_rows
+
+
+@pytest.fixture(params=["c", "numpy"], autouse=True)
+def engine(request, monkeypatch):
+    """Each test once with the C formatter and once with numpy's."""
+    if request.param == "c" and _C is None:
+        pytest.skip("robotpolish._ctext is not built (no C compiler at install): numpy formats the text")
+    monkeypatch.setattr(_common, "_c_format_rows", _C if request.param == "c" else None)
+    return request.param
+
+
+@pytest.mark.skipif(not os.environ.get("CI"), reason="CI builds the C formatter; elsewhere it may be missing")
+def test_the_c_formatter_is_built_in_ci():
+    assert _C is not None, "pip install -e . did not build robotpolish._ctext (see setup.py)"
 
 SPECIAL = [0.0, -0.0, 0.5, -0.5, 1.5, 2.5, 99.5, -99.5, 0.0009765625, -0.0009765625, 1e-12, -1e-12, 5e-7, 1.5e-6,
            1 / 3, 9.9999999995, 9.9999999994999, 0.9999999995, 123456789.123456789, 4503599627.3705, 1e14,
@@ -12,7 +32,9 @@ SPECIAL = [0.0, -0.0, 0.5, -0.5, 1.5, 2.5, 99.5, -99.5, 0.0009765625, -0.0009765
 
 
 def _reference(columns, digits):
-    return format_rows(",".join("%d" if d is None else f"%.{d}f" for d in digits) + "\n", columns)
+    """Python's own ``%``."""
+    row = ",".join("%d" if d is None else f"%.{d}f" for d in digits) + "\n"
+    return (row * len(columns)) % tuple(np.asarray(columns, float).reshape(len(columns), -1).ravel().tolist())
 
 
 @pytest.mark.parametrize("digits", [[6, 9, 9, 9, None, 9], [0, 1, 3, 12, None, 15], [9, 9, 2, 2, None, None]])
@@ -56,3 +78,25 @@ def test_format_rows_matches_python_formatting(row_format):
     cols = np.where(np.isfinite(cols), cols, 1.0) if "%d" in row_format else cols
     assert format_rows(row_format, cols) == (row_format * len(cols)) % tuple(cols.ravel().tolist())
     assert format_rows(row_format, cols[:0]) == ""
+
+
+@pytest.mark.parametrize("digits", list(range(0, 23, 2)) + [30])
+def test_fixed_point_of_every_magnitude(digits):
+    """Values from 1e-25 to 1e25, halves and near-halves at the digit, integers and their
+    neighbours, both signs: every field equals Python's ``"%.<digits>f"``."""
+    rng = np.random.default_rng(digits)
+    n = 6000
+    x = rng.uniform(1, 10, n) * 10.0 ** rng.integers(-25, 26, n) * rng.choice([-1, 1], n)
+    ties = (rng.integers(-10 ** 6, 10 ** 6, 500) + 0.5) / 10.0 ** min(digits, 15)
+    near = np.concatenate([np.nextafter(ties, np.inf), np.nextafter(ties, -np.inf)])
+    whole = rng.integers(-2 ** 53, 2 ** 53, 300).astype(float)
+    x = np.concatenate([x, ties, near, whole, np.nextafter(whole, np.inf), SPECIAL])
+    assert fixed_columns_text(x[:, None], [digits]) == _reference(x[:, None], [digits])
+
+
+def test_integer_fields_truncate_like_int():
+    x = np.array([0.0, -0.0, 0.99, -0.99, 1.5, -1.5, 2 ** 62, -(2 ** 62), 9.1e18, 123456789.9])
+    assert fixed_columns_text(x[:, None], [None]) == _reference(x[:, None], [None])
+    for bad in (np.nan, np.inf):  # Python refuses them, whichever formatter runs
+        with pytest.raises((ValueError, OverflowError)):
+            fixed_columns_text(np.array([[bad]]), [None])

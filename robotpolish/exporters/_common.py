@@ -26,6 +26,11 @@ from ..errors import ExportError
 from ..robots import RobotDefinition
 from ..trajectory import Trajectory
 
+try:  # the C formatter, built at install (setup.py); without it, the same text from numpy
+    from .._ctext import format_rows as _c_format_rows
+except ImportError:  # pragma: no cover - an install without a C compiler
+    _c_format_rows = None
+
 logger = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * math.pi
@@ -312,8 +317,10 @@ def _row_parts(row_format: str):
 def format_rows(row_format: str, columns: np.ndarray) -> str:
     """Every row of ``columns`` formatted with ``row_format``, byte-identical to Python's ``%``.
 
-    ``%.<digits>f`` and ``%d`` fields are drawn as character matrices in a few array operations per
-    column (:func:`_fields`, correctly rounded; values near a rounding tie, NaN and inf go through
+    ``%.<digits>f`` and ``%d`` fields are written by the C formatter built at install
+    (``robotpolish/_ctext.c``: one loop over the values, integer digits where exact, printf near a
+    rounding tie), else drawn as character matrices in a few array operations per column
+    (:func:`_fields`, correctly rounded; values near a rounding tie, NaN and inf go through
     Python); a format with other conversions, non-ASCII text or huge values is one C-level ``%``.
     """
     columns = np.asarray(columns, dtype=float)
@@ -323,6 +330,17 @@ def format_rows(row_format: str, columns: np.ndarray) -> str:
     if n == 0:
         return ""
     parts = _row_parts(row_format) if row_format.isascii() else None
+    if parts is not None and _c_format_rows is not None:
+        text = _c_format_rows(parts, np.ascontiguousarray(columns))
+        if text is not None:
+            return text
+    return _numpy_format_rows(row_format, columns, parts)
+
+
+def _numpy_format_rows(row_format: str, columns: np.ndarray, parts) -> str:
+    """:func:`format_rows` by numpy (``parts``: :func:`_row_parts`), where the C formatter is not
+    built or leaves the table to Python."""
+    n = len(columns)
     fields = [p for p in (parts or []) if not isinstance(p, bytes)]
     if (parts is None or len(fields) != columns.shape[1]
             or np.abs(columns[np.isfinite(columns)]).max(initial=0.0) >= _EXACT_LIMIT):
