@@ -167,12 +167,32 @@ def wait_any(calls: dict[str, Call]) -> str:
     return conns[wait(list(conns))[0]]
 
 
+#: the niceness of a background task's child process (:class:`Task`)
+BACKGROUND_NICE = 10
+
+
+def _in_background(fn: Callable) -> Callable:
+    """``fn`` that lowers its process's priority first, when it runs in a child process."""
+    parent = os.getpid()
+
+    def run(*args):
+        if os.getpid() != parent:
+            os.nice(BACKGROUND_NICE)
+        return fn(*args)
+
+    return run
+
+
 @dataclass(frozen=True)
 class Task:
-    """A node of :func:`run_graph`: ``fn(*[value of each name in needs])``."""
+    """A node of :func:`run_graph`: ``fn(*[value of each name in needs])``.
+
+    ``background``: in a child process, run below the others' priority (the longest chain of
+    tasks keeps a core, the others share what is left)."""
 
     fn: Callable
     needs: tuple[str, ...] = ()
+    background: bool = False
 
 
 def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = None,
@@ -190,7 +210,8 @@ def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = No
     def start_ready():
         for n in [n for n, t in pending.items() if all(d in values for d in t.needs)]:
             t = pending.pop(n)
-            running[n] = executor.submit(t.fn, *[values[d] for d in t.needs])
+            running[n] = executor.submit(_in_background(t.fn) if t.background else t.fn,
+                                         *[values[d] for d in t.needs])
 
     try:
         start_ready()

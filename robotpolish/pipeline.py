@@ -242,19 +242,26 @@ def _joint_figures(motion: Motion) -> list[Figure]:
     return joint_figures(motion.trajectory, _limits(motion), motion.cell.process.loop_time)
 
 
+def _csv_texts(motion: Motion) -> tuple[str, str]:
+    """The texts of toolpath.csv and joints.csv (written whatever the checks say)."""
+    return toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
+
+
 def _views(motion: Motion) -> tuple[list[Figure], str, str]:
     """The joint and rate figures, and the texts of toolpath.csv and joints.csv (written whatever
     the checks say)."""
-    return _joint_figures(motion), toolpath_csv_text(motion.toolpath), csv_text(motion.trajectory)
+    return (_joint_figures(motion), *_csv_texts(motion))
 
 
 def _drawn(motion: Motion, ideal) -> tuple:
-    """The analysis (with ``ideal`` beside it) and its figures, in one process:
-    ``((analysis, figures), seconds of each)``."""
+    """The analysis (with ``ideal`` beside it), its figures and the joint figures, in one process
+    (matplotlib is imported once, 0.3 s): ``((analysis, analysis figures, joint figures), seconds
+    of each)``."""
     a, t_a = _timed(_analyse, motion, False)
     a = with_ideal(a, ideal)
     figs, t_f = _timed(analysis_figures, a)
-    return (a, figs), {"analysis": t_a, "analysis_figures": t_f}
+    joints, t_j = _timed(_joint_figures, motion)
+    return (a, figs, joints), {"analysis": t_a, "analysis_figures": t_f, "joint_figures": t_j}
 
 
 def _view_page(motion: Motion, verification: Verification, geometry: list[dict] | None = None) -> str:
@@ -268,7 +275,7 @@ _STATE_TASKS = {"verification": "checks", "analysis": "analysis", "programs": "p
 _STATE_FUNCTIONS = {"verification": _verify, "analysis": _analyse, "programs": _program_checks}
 #: export tasks that make files, and their stage_seconds keys
 _FILE_TASKS = {"views": "joint_figures", "view": "view", "analysis_figures": "analysis_figures",
-               "ideal": "ideal_contact_map", "scene": "scene"}
+               "ideal": "ideal_contact_map", "scene": "scene", "csv": "csv_texts"}
 
 
 class Plan:
@@ -553,11 +560,15 @@ class Plan:
                 "scene": Task(lambda: _timed(geometry_commands, m.cell_model)),
                 "view": Task(lambda v, g: _timed(_view_page, m, v[0], g[0]), ("verification", "scene")),
             }
-            if "ideal" in known and "analysis" not in known:  # the analysis and its figures in one child
+            if "ideal" in known and "analysis" not in known:  # the analysis and every figure in one child
                 ideal = known["ideal"][0]
-                for k in ("analysis", "analysis_figures"):
+                for k in ("analysis", "analysis_figures", "views"):
                     del tasks[k]
                 tasks["drawn"] = Task(lambda: _drawn(m, ideal))
+                tasks["csv"] = Task(lambda: _timed(_csv_texts, m))
+                # the longest chain keeps its core; the rest share the other one
+                for k in ("verification", "programs", "csv", "view"):
+                    tasks[k] = replace(tasks[k], background=True)
             written: list[Path] = []
             parts: dict = {}
             n_done = [0]
@@ -575,10 +586,12 @@ class Plan:
                     if len(parts) == 2:  # the realized analysis with the ideal's figures beside it
                         self.__dict__["analysis"] = with_ideal(parts["analysis"], parts["ideal"])
                 elif name == "drawn":
-                    self.__dict__["analysis"], self._figures["analysis"] = value
+                    self.__dict__["analysis"], self._figures["analysis"], self._figures["joints"] = value
                     secs.update(seconds)
-                elif name == "views":
-                    self._figures["joints"], tp_text, joints_text = value
+                elif name in ("views", "csv"):
+                    if name == "views":
+                        self._figures["joints"], *value = value
+                    tp_text, joints_text = value
                     (tmp / "toolpath.csv").write_text(tp_text)
                     (tmp / "joints.csv").write_text(joints_text)
                 elif name == "view":

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robotpolish.errors import CellError
-from robotpolish.executors import ForkingExecutor, SerialExecutor, Task, can_fork, run_graph
+from robotpolish.executors import BACKGROUND_NICE, ForkingExecutor, SerialExecutor, Task, can_fork, run_graph
 
 EXECUTORS = [SerialExecutor, ForkingExecutor]
 
@@ -76,3 +76,15 @@ def test_graph_stops_the_others_when_a_task_fails():
 def test_graph_refuses_a_task_nothing_feeds():
     with pytest.raises(ValueError, match="need values nothing makes"):
         run_graph({"b": Task(lambda a: a, ("a",))}, SerialExecutor())
+
+
+@pytest.mark.parametrize("make", EXECUTORS)
+def test_a_background_task_runs_below_the_others_in_a_child(make):
+    """``Task(background=True)``: its child process is niced by BACKGROUND_NICE, the others and this
+    process keep their priority (a serial executor runs it here, unchanged)."""
+    here = os.nice(0)
+    ex = make()
+    got = run_graph({"bg": Task(lambda: os.nice(0), background=True), "fg": Task(lambda: os.nice(0))}, ex)
+    forked = isinstance(ex, ForkingExecutor) and ex.workers > 1
+    assert got == {"bg": min(here + BACKGROUND_NICE, 19) if forked else here, "fg": here}
+    assert os.nice(0) == here
