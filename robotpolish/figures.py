@@ -39,6 +39,9 @@ ENVELOPE_BUCKETS = 400
 #: Pillow PNG options: fast zlib level (the figures are flat colours; files ~1.3x larger, encoded ~3x faster)
 PNG_OPTIONS = {"compress_level": 1}
 LINK_SHADE = "#d9d9d9"
+#: the most intervals between the labelled ticks of an axis (matplotlib's automatic choice goes to
+#: 9 on wide axes; every tick is a few artists to make and draw: 5 makes the figures ~15 % quicker)
+TICK_BINS = 5
 #: axes titles at the top of their axes (where matplotlib's automatic placement puts them in these
 #: figures, none having ticks on top), given so that drawing does not measure every tick label to
 #: find it
@@ -148,7 +151,13 @@ def peak_envelope(x: np.ndarray, y: np.ndarray,
 
 
 def _png(fig, **savefig) -> bytes:
-    """The PNG bytes of ``fig`` (``savefig`` options as given), then close it."""
+    """The PNG bytes of ``fig`` (``savefig`` options as given, at most :data:`TICK_BINS` tick
+    intervals on an automatic axis), then close it."""
+    ticker = sys.modules["matplotlib.ticker"]  # loaded with pyplot
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if type(axis.get_major_locator()) is ticker.AutoLocator:  # not a colour bar's or a set one
+                axis.set_major_locator(ticker.MaxNLocator(nbins=TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", **savefig)
     pyplot().close(fig)
