@@ -558,7 +558,8 @@ class Plan:
                                          ("analysis", "ideal")),
                 "views": Task(lambda: _timed(_views, m)),
                 "scene": Task(lambda: _timed(geometry_commands, m.cell_model)),
-                "view": Task(lambda v, g: _timed(_view_page, m, v[0], g[0]), ("verification", "scene")),
+                # the view marks a collision the checks find: drawn without one, again when there is one
+                "view": Task(lambda g: _timed(_view_page, m, None, g[0]), ("scene",)),
             }
             if "ideal" in known and "analysis" not in known:  # the analysis and every figure in one child
                 ideal = known["ideal"][0]
@@ -570,7 +571,7 @@ class Plan:
                 for k in ("verification", "programs", "csv", "view"):
                     tasks[k] = replace(tasks[k], background=True)
             written: list[Path] = []
-            parts: dict = {}
+            parts: dict = {"scene": known["scene"][0]} if "scene" in known else {}
             n_done = [0]
 
             def done(name, value):
@@ -581,9 +582,10 @@ class Plan:
                 if name in _STATE_TASKS:
                     self.__dict__[name] = value
                     secs[_STATE_TASKS[name]] = seconds
-                if name in ("analysis", "ideal"):
+                if name in ("analysis", "ideal", "scene"):
                     parts[name] = value
-                    if len(parts) == 2:  # the realized analysis with the ideal's figures beside it
+                    if name != "scene" and "analysis" in parts and "ideal" in parts:
+                        # the realized analysis with the ideal's figures beside it
                         self.__dict__["analysis"] = with_ideal(parts["analysis"], parts["ideal"])
                 elif name == "drawn":
                     self.__dict__["analysis"], self._figures["analysis"], self._figures["joints"] = value
@@ -595,11 +597,15 @@ class Plan:
                     (tmp / "toolpath.csv").write_text(tp_text)
                     (tmp / "joints.csv").write_text(joints_text)
                 elif name == "view":
-                    (tmp / "view.html").write_text(value, encoding="utf-8")
+                    parts["view"] = value
                 elif name == "analysis_figures":
                     self._figures["analysis"] = value
                 if name in _FILE_TASKS:
                     secs[_FILE_TASKS[name]] = seconds
+                if name in ("verification", "view") and "view" in parts and "verification" in self.__dict__:
+                    if self.verification["collision"].details.get("first"):  # a collision to mark
+                        parts["view"], secs["view"] = _timed(_view_page, m, self.verification, parts["scene"])
+                    (tmp / "view.html").write_text(parts.pop("view"), encoding="utf-8")
                 if name in ("verification", "programs") and all(k in self.__dict__ for k in ("verification",
                                                                                                 "programs")):
                     # the programs here, while the children draw

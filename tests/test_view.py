@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import io
+import json
 import shutil
 import socket
 import subprocess
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 
 from robotpolish import view
+from robotpolish.cli import main
 from robotpolish.progress import Progress, progress
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -251,3 +253,14 @@ def test_progress_draws_one_line():
     out = buf.getvalue()
     assert out.endswith("\n") and out.count("\n") == 1
     assert out.split("\r")[-1].startswith("IK [" + "#" * 30 + "] 100 % 200/200")
+
+
+def test_the_view_of_a_colliding_plan_marks_the_first_collision(tmp_path):
+    """view.html is drawn beside the checks, without their findings; a plan whose collision check
+    fails gets its page again with the first collision marked (the command line's forked run)."""
+    out = tmp_path / "out"
+    assert main(["plan", str(ROOT / "cells" / "failing" / "obstacle.yaml"), "-o", str(out)]) == 1
+    page = (out / "view.html").read_text(encoding="utf-8")
+    first = json.loads((out / "report.json").read_text())["checks"]["collision"]["details"]["first"]
+    label = f"collision at t = {first['time_s']:.3f} s: {first['pair']}"
+    assert label.replace("<", "&lt;").replace(">", "&gt;") in page
