@@ -603,7 +603,8 @@ class Plan:
                 if name in _FILE_TASKS:
                     secs[_FILE_TASKS[name]] = seconds
                 if name in ("verification", "view") and "view" in parts and "verification" in self.__dict__:
-                    if self.verification["collision"].details.get("first"):  # a collision to mark
+                    collision = self.verification["collision"]
+                    if not collision.ok and collision.details.get("first"):  # a collision to mark
                         parts["view"], secs["view"] = _timed(_view_page, m, self.verification, parts["scene"])
                     (tmp / "view.html").write_text(parts.pop("view"), encoding="utf-8")
                 if name in ("verification", "programs") and all(k in self.__dict__ for k in ("verification",
