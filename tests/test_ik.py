@@ -146,12 +146,13 @@ def trochoid(loops: int, spl: int = 64, R=0.012, a=0.006, pitch=0.0025):
     return u, U1, U2, U1 * pitch / a
 
 
-def plate_pass(index, start, carrier=(0, 1, 0), normal=(0, 0, 1), loops=30, pitch=0.0025, r=0.016, d0=0.0002):
+def plate_pass(index, start, carrier=(0, 1, 0), normal=(0, 0, 1), loops=30, pitch=0.0025, r=0.016, d0=0.0002,
+               spl=64):
     """Flank-polishing trochoid on a flat plate; tool axis = normal x carrier (tangent, across)."""
     t = np.asarray(carrier, float) / np.linalg.norm(carrier)
     n = np.asarray(normal, float) / np.linalg.norm(normal)
     axis = np.cross(n, t)
-    u, U1, U2, s = trochoid(loops, pitch=pitch)
+    u, U1, U2, s = trochoid(loops, spl=spl, pitch=pitch)
     C = np.asarray(start, float) + s[:, None] * t
     P = C + (r - d0) * n + U2[:, None] * axis
     k = len(u)
@@ -253,6 +254,29 @@ def test_plate_fk_matches_every_pose(plate_solution):
         assert "elbow" in pj.branch and "spindle roll" in pj.branch
         assert pj.manipulability.shape == (len(pj.u),) and np.all(pj.manipulability > 0)
         assert pj.limit_margin.shape == (len(pj.u), 6) and np.all(pj.limit_margin > 0)
+
+
+def test_placo_follows_about_16_waypoints_a_loop_on_long_loops(caplog):
+    """From 128 samples per loop placo follows every 8th waypoint (4 below 80): the passes are as
+    exact as when it follows every 4th, on the same branch, with the spindle roll within a fraction
+    of a degree of it (the roll is free: placo's, splined, on other knots)."""
+    o = ik.IKOptions()
+    assert [ik.solver.follow_stride(o, s) for s in (16, 64, 79, 80, 127, 128, 1000)] == [4, 4, 4, 5, 7, 8, 8]
+    assert ik.solver.follow_stride(ik.IKOptions(follow_stride=1), 500) == 1
+    cm = cell_model("ur10")
+    tp = toolpath([plate_pass(k, (0.75 + 0.03 * k, -0.04, 0.3), loops=8, spl=128) for k in range(2)], spl=128)
+    with caplog.at_level("INFO", logger="robotpolish.ik.passes"):
+        wide = ik.solve_toolpath(cm, tp, loop_time=0.5)
+    assert caplog.text.count("placo every 8th waypoint, exact in between") == 2, caplog.text
+    close = ik.solve_toolpath(cm, tp, loop_time=0.5, options=ik.IKOptions(follow_stride=4))
+    for jp in (wide, close):
+        ep, ea = fk_check(cm, jp, tp)
+        assert ep <= TOL_POS and ea <= TOL_AXIS, (ep, math.degrees(ea))
+        assert ik.reach_report(jp)["continuity_ok"]
+        assert jp.stats()["max_position_error_m"] < 1e-10
+    for a, b in zip(wide.passes, close.passes):
+        assert a.branch == b.branch
+        assert np.abs(a.q - b.q).max() < math.radians(0.5), math.degrees(np.abs(a.q - b.q).max())
 
 
 def test_plate_free_rotation_and_joint_steps(plate_solution):

@@ -26,7 +26,7 @@ from scipy.interpolate import CubicSpline
 
 from .geometry import normalize
 from .reach import fk_errors, pass_figures
-from .solver import CellIK, IKOptions, Progress
+from .solver import CellIK, IKOptions, Progress, follow_stride
 from .start import StartHint, choose_start_and_hint
 
 log = logging.getLogger(__name__)
@@ -227,7 +227,8 @@ def _solve_pass(
     chosen = [r for r in starts if r["chosen"]]
     clearance = chosen[0]["clearance_mm"] / 1e3 if chosen and chosen[0]["clearance_mm"] is not None else math.inf
     t1 = time.perf_counter()
-    strided = _follow_strided(ik, P, A, pass_.u, x_ref, q0, dt, progress, progress_offset, progress_total)
+    stride = follow_stride(o, samples_per_loop)
+    strided = _follow_strided(ik, P, A, pass_.u, x_ref, q0, dt, stride, progress, progress_offset, progress_total)
     figs = None
     if strided is not None:
         Q, pe, ae, R, steps = strided
@@ -236,7 +237,7 @@ def _solve_pass(
         figs = pass_figures(ik, Q, P, A, q0, dt, pe, ae, R)
         if any(e["kind"] == "jump" for e in figs["events"]):
             figs = None  # placo follows every waypoint, each step within the velocity bound
-    how = f"placo every {o.follow_stride}th waypoint, exact in between" if figs is not None else "placo throughout"
+    how = f"placo every {stride}th waypoint, exact in between" if figs is not None else "placo throughout"
     if figs is None:
         t1 = time.perf_counter()
         Q, _ = ik.follow(P, A, x_ref, q0, dt, progress=progress, progress_offset=progress_offset,
@@ -385,12 +386,12 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
     )
 
 
-def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, progress, progress_offset, progress_total):
-    """Placo follows every ``follow_stride``-th waypoint (and the last) at that many times ``dt``;
-    every waypoint is then solved exactly from the cubic spline through those configurations in ``u``
+def _follow_strided(ik: CellIK, P, A, u, x_ref, q0, dt, k, progress, progress_offset, progress_total):
+    """Placo follows every ``k``-th waypoint (and the last) at ``k`` times ``dt``; every waypoint is
+    then solved exactly from the cubic spline through those configurations in ``u``
     (:func:`_exact_checked`: ``(Q, position errors, axis errors, rotations, steps)``), or None: too
     few waypoints, or what :func:`_exact_checked` declines (placo then follows them all)."""
-    n, k = len(P), ik.options.follow_stride
+    n = len(P)
     if k < 2 or n < 8 * k:
         return None
     idx = np.unique(np.r_[np.arange(0, n, k), n - 1])

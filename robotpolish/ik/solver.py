@@ -86,7 +86,8 @@ class IKOptions:
             start candidate instead of the best (the search before failing asks for these).
         follow_stride: placo follows every this-many-th waypoint of a pass (and its last), at that
             many times the step; every waypoint is then solved exactly from the spline through
-            them (:func:`~robotpolish.ik.passes.solve_pass`); 1: placo follows every waypoint.
+            them (:func:`~robotpolish.ik.passes.solve_pass`); 1: placo follows every waypoint; None
+            (the default): :func:`follow_stride`, from the samples per loop.
     """
 
     tol_position: float = 1e-5
@@ -109,7 +110,21 @@ class IKOptions:
     clearance_ref: float = 0.02
     clearance_samples: int = 40
     start_ranks: tuple = ()
-    follow_stride: int = 4
+    follow_stride: int | None = None
+
+
+#: waypoints per loop placo follows at least, where :func:`follow_stride` takes more than 4 apart
+FOLLOWED_PER_LOOP = 16
+
+
+def follow_stride(options: IKOptions, samples_per_loop: int) -> int:
+    """Every how many waypoints placo follows a pass: ``options.follow_stride`` when given, else 4,
+    or up to 8 where that still follows :data:`FOLLOWED_PER_LOOP` waypoints of every loop (placo's
+    work then grows with the loops, not with the samples per loop; the spindle roll it leaves to the
+    exact solve in between is as smooth as the pattern)."""
+    if options.follow_stride is not None:
+        return int(options.follow_stride)
+    return int(min(8, max(4, samples_per_loop // FOLLOWED_PER_LOOP)))
 
 
 class IKError(RobotpolishError):
