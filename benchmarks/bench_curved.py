@@ -49,7 +49,7 @@ print(json.dumps({"status": status, "wall": wall, "peak_mb": max(resource.getrus
 
 def _scaled_stl(src: Path, dst: Path, factor: float) -> Path:
     sys.path.insert(0, str(ROOT))
-    from robotpolish.surfaces import read_mesh
+    from robotpolish.model.surfaces import read_mesh
 
     V, F = read_mesh(src, 1.0)
     with open(dst, "wb") as f:
@@ -92,8 +92,8 @@ def make_cell(folder: Path, part: str, poses: int) -> Path:
     path = folder / f"{part}.yaml"
     # loops of the path at 64 samples per loop, then the samples per loop that give `poses`
     sys.path.insert(0, str(ROOT))
-    from robotpolish.cell import load_cell
-    from robotpolish.toolpath import pass_geometries
+    from robotpolish.cell.parse import load_cell
+    from robotpolish.planning.toolpath import pass_geometries
 
     path.write_text(yaml.safe_dump(cell, sort_keys=False))
     loops = sum(g.loops for g in pass_geometries(load_cell(path)))
@@ -152,10 +152,10 @@ def main(argv=None) -> int:
             sys.path.insert(0, str(ROOT / "benchmarks"))
             from bench_plan import dls_reference
 
-            from robotpolish.cell import load_cell
-            from robotpolish.model import build_cell_model
-            from robotpolish.timing import JointLimits
-            from robotpolish.toolpath import build_toolpath
+            from robotpolish.cell.parse import load_cell
+            from robotpolish.model.scene import build_cell_model
+            from robotpolish.planning.timing import JointLimits
+            from robotpolish.planning.toolpath import build_toolpath
 
             cell = load_cell(make_cell(work, part, args.poses[-1]))
             cm = build_cell_model(cell)

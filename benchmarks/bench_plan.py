@@ -101,7 +101,7 @@ def main(argv=None):
     ap.add_argument("--keep", type=Path, help="write the plan outputs here")
     args = ap.parse_args(argv)
 
-    from robotpolish.cell import load_cell
+    from robotpolish.cell.parse import load_cell
     from robotpolish.cli import main as cli_main
 
     work = Path(tempfile.mkdtemp(prefix="robotpolish-bench-"))
@@ -141,8 +141,8 @@ def main(argv=None):
           f"{math.degrees(ik['max_axis_error_rad']):.5f} deg")
 
     if not args.no_reference:
-        from robotpolish.model import build_cell_model
-        from robotpolish.toolpath import build_toolpath
+        from robotpolish.model.scene import build_cell_model
+        from robotpolish.planning.toolpath import build_toolpath
 
         cell = load_cell(cell_path)
         cm = build_cell_model(cell)

@@ -18,14 +18,14 @@ their own units at the edges.
 
 import logging
 
-from ._version import __version__
-from .cell import Cell
-from .checks import CheckResult, Verification
-from .errors import CellError, CheckFailed, ExportError, RobotpolishError
-from .executors import ForkingExecutor, SerialExecutor
-from .pipeline import Comparison, Plan, compare, load_cell, plan
-from .placement import place
-from .sweep import sweep
+from robotpolish._version import __version__
+from robotpolish.cell.spec import Cell
+from robotpolish.checks import CheckResult, Verification
+from robotpolish.errors import CellError, CheckFailed, ExportError, RobotpolishError
+from robotpolish.pipeline import Comparison, Plan, compare, load_cell, plan
+from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor
+from robotpolish.studies.place import place
+from robotpolish.studies.sweep import sweep
 
 __all__ = [
     "Cell",

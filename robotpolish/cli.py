@@ -18,19 +18,19 @@ import traceback
 from dataclasses import replace
 from pathlib import Path
 
-from ._version import __version__
-from .budget import WorkLimits, check_work
-from .cell import PATTERN_TYPES
-from .errors import CellError, RobotpolishError, Terminated
-from .executors import ForkingExecutor
-from .exporters import EXPORTERS, ProgramInfo, export_toolpath
-from .outputs import STOP_REQUESTED, check_output, output_dir, toolpath_csv_text
-from .pipeline import compare, load_cell, plan
-from .placement import parse_region, place
-from .progress import stage_progress
-from .robots import list_robots, load_robot, robot_summary
-from .sweep import parse_set, sweep
-from .toolpath import build_toolpath
+from robotpolish._version import __version__
+from robotpolish.cell.spec import PATTERN_TYPES
+from robotpolish.errors import CellError, RobotpolishError, Terminated
+from robotpolish.model.robots import list_robots, load_robot, robot_summary
+from robotpolish.outputs.exporters import EXPORTERS, ProgramInfo, export_toolpath
+from robotpolish.outputs.folder import STOP_REQUESTED, check_output, output_dir, toolpath_csv_text
+from robotpolish.pipeline import compare, load_cell, plan
+from robotpolish.planning.budget import WorkLimits, check_work
+from robotpolish.planning.toolpath import build_toolpath
+from robotpolish.runtime.executors import ForkingExecutor
+from robotpolish.runtime.progress import stage_progress
+from robotpolish.studies.place import parse_region, place
+from robotpolish.studies.sweep import parse_set, sweep
 
 
 def get_argument_parser() -> argparse.ArgumentParser:

@@ -5,12 +5,12 @@
 >>> p.ok, p.report["metrics"]["cycle_time_s"]
 >>> p.export("out/knee")
 
-:func:`plan` runs the planning stages (toolpath -> IK -> timing, :mod:`robotpolish.planner`) at
+:func:`plan` runs the planning stages (toolpath -> IK -> timing, :mod:`robotpolish.planning.motion`) at
 once; the :class:`Plan` computes the rest on first use and keeps it: ``verification`` (reach,
 limits, collision), ``analysis`` (wear, covering, removal), ``ok`` and ``report``.
 :meth:`Plan.export` writes the output folder: the independent work after the timing (checks,
 analysis, figures, the CSVs, view.html) runs as a small task graph on the plan's executor
-(:mod:`robotpolish.executors`): serial by default, in forked processes for the command line.
+(:mod:`robotpolish.runtime.executors`): serial by default, in forked processes for the command line.
 Children return data; this process writes every file.
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import (
+from robotpolish.analysis import (
     Advice,
     Analysis,
     ToolMotion,
@@ -35,27 +35,34 @@ from .analysis import (
     ideal_contact_map,
     with_ideal,
 )
-from .budget import WorkLimits, check_work
-from .cell import PATTERN_TYPES, Cell
-from .cell import load_cell as _load_cell
-from .checks import Tolerances, Verification, verify
-from .errors import CellError, ExportError
-from .executors import SerialExecutor, Task, one_blas_thread, run_graph
-from .exporters import EXPORTERS, ProgramInfo, coarse_step_advice, export_program, export_toolpath, loop_time_cap
-from .exporters._common import check_language, write_all
-from .exporters.joint_csv import csv_text, json_text
-from .figures import Figure, analysis_figures, compare_figure, joint_figures, sweep_figure
-from .model import CellModel, build_cell_model, home_check
-from .outputs import output_dir, toolpath_csv_text
-from .planner import Motion, alternatives, plan_motion, retime, screen_motion, via_points
-from .report import write_report
-from .view import geometry_commands, open_viewer, view_html
+from robotpolish.cell.parse import load_cell as _load_cell
+from robotpolish.cell.spec import PATTERN_TYPES, Cell
+from robotpolish.checks import Tolerances, Verification, verify
+from robotpolish.errors import CellError, ExportError
+from robotpolish.model.scene import CellModel, build_cell_model, home_check
+from robotpolish.outputs.exporters import (
+    EXPORTERS,
+    ProgramInfo,
+    coarse_step_advice,
+    export_program,
+    export_toolpath,
+    loop_time_cap,
+)
+from robotpolish.outputs.exporters._common import check_language, write_all
+from robotpolish.outputs.exporters.joint_csv import csv_text, json_text
+from robotpolish.outputs.figures import Figure, analysis_figures, compare_figure, joint_figures, sweep_figure
+from robotpolish.outputs.folder import output_dir, toolpath_csv_text
+from robotpolish.outputs.report import write_report
+from robotpolish.outputs.view import geometry_commands, open_viewer, view_html
+from robotpolish.planning.budget import WorkLimits, check_work
+from robotpolish.planning.motion import Motion, alternatives, plan_motion, retime, screen_motion, via_points
+from robotpolish.runtime.executors import SerialExecutor, Task, one_blas_thread, run_graph
 
 __all__ = ["Plan", "Comparison", "load_cell", "plan", "compare"]
 
 
 def load_cell(path, overrides: dict | None = None, **keys) -> Cell:
-    """Load and check a cell file (:func:`robotpolish.cell.load_cell`).
+    """Load and check a cell file (:func:`robotpolish.cell.spec.load_cell`).
 
     Overrides replace keys of the file before it is checked, as ``{"pattern.type": "spade"}``
     or as keywords with ``__`` for the dots: ``load_cell(path, process__loop_time=0.8)``.
@@ -184,7 +191,7 @@ class ProgramCheck:
     Attributes:
         format: program format.
         prediction: the controller model's predicted TCP deviation from the planned path
-            (:class:`~robotpolish.exporters.controller.ControllerPrediction`).
+            (:class:`~robotpolish.outputs.exporters.controller.ControllerPrediction`).
         resampled: whether the program holds other samples than the trajectory (another clock).
         failures: the checks the held samples fail (reach, limits, collision; empty: none),
             run only where they differ from the trajectory's.
@@ -283,11 +290,11 @@ class Plan:
 
     Attributes:
         cell, cell_model, toolpath, joint_path, program, trajectory: the stage values
-            (:class:`~robotpolish.cell.Cell`, :class:`~robotpolish.model.CellModel`,
-            :class:`~robotpolish.toolpath.Toolpath`, :class:`~robotpolish.ik.JointPath`,
-            :class:`~robotpolish.timing.TimedProgram`, :class:`~robotpolish.trajectory.Trajectory`).
+            (:class:`~robotpolish.cell.spec.Cell`, :class:`~robotpolish.model.scene.CellModel`,
+            :class:`~robotpolish.planning.toolpath.Toolpath`, :class:`~robotpolish.planning.ik.JointPath`,
+            :class:`~robotpolish.planning.timing.TimedProgram`, :class:`~robotpolish.planning.trajectory.Trajectory`).
         motion: all of them, with the corner rounding and the IK's reach report
-            (:class:`~robotpolish.planner.Motion`).
+            (:class:`~robotpolish.planning.motion.Motion`).
         stage_seconds: wall time per stage [s], growing as stages run.
     """
 
@@ -483,7 +490,7 @@ class Plan:
         return lines
 
     def home_problems(self) -> list[str]:
-        """Problems of the cell at the home pose (:func:`robotpolish.model.home_check`)."""
+        """Problems of the cell at the home pose (:func:`robotpolish.model.scene.home_check`)."""
         return home_check(self.cell_model)
 
     def program_info(self, command: str, verified: bool | None) -> ProgramInfo:
@@ -653,7 +660,7 @@ class Plan:
         return path
 
     def view(self, **options):
-        """Open a live meshcat viewer of the plan (:func:`robotpolish.view.open_viewer`); close it
+        """Open a live meshcat viewer of the plan (:func:`robotpolish.outputs.view.open_viewer`); close it
         with ``.close()``."""
         return open_viewer(self.cell_model, self.trajectory, self.toolpath,
                            markers=_markers(self.motion, self.verification), **options)
@@ -664,8 +671,8 @@ MAX_VIAS = 3
 
 
 def _search_before_failing(motion: Motion, progress=None, executor=None) -> Motion:
-    """Search before failing: when ``motion`` fails :func:`~robotpolish.planner.screen_motion`,
-    plan the :func:`~robotpolish.planner.alternatives` in their order and keep the first that
+    """Search before failing: when ``motion`` fails :func:`~robotpolish.planning.motion.screen_motion`,
+    plan the :func:`~robotpolish.planning.motion.alternatives` in their order and keep the first that
     screens clean, else the motion as planned (the checks then report its failure); every attempt,
     with the clearance it reached, is recorded in order in the kept motion's ``search``."""
     screen = screen_motion(motion)
@@ -723,14 +730,14 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
     """Plan a cell: toolpath -> IK -> timing now; checks and analysis on first use.
 
     Args:
-        cell_or_path: a :class:`~robotpolish.cell.Cell` or the path of a cell file.
+        cell_or_path: a :class:`~robotpolish.cell.spec.Cell` or the path of a cell file.
         pattern: override ``pattern.type`` (trochoid, spade, triangular).
         loop_time: override ``process.loop_time`` [s].
-        executor: where independent work runs (:mod:`robotpolish.executors`); default serial.
+        executor: where independent work runs (:mod:`robotpolish.runtime.executors`); default serial.
         progress: optional ``progress(stage, done, total)`` callback for the long stages.
         cell_model: a prebuilt cell model of the same cell to reuse.
         work_limits: the most passes, poses, samples and grid nodes the cell may ask for
-            (:mod:`robotpolish.budget`): checked before the toolpath is sampled.
+            (:mod:`robotpolish.planning.budget`): checked before the toolpath is sampled.
 
     Raises:
         CellError: bad input (exit status 2 in the command line). A plan that fails a check is

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 
 ROOT = Path(__file__).resolve().parent.parent
 CELLS = ROOT / "cells"

@@ -23,10 +23,11 @@ from robotpolish.analysis import (
     surface_grid,
 )
 from robotpolish.analysis.contact import _stripe_ratio
-from robotpolish.cell import SurfaceSpec, load_cell
-from robotpolish.figures import analysis_figures, compare_figure
-from robotpolish.patterns import covering_density, periodic_covering
-from robotpolish.toolpath import build_toolpath, pass_geometries
+from robotpolish.cell.parse import load_cell
+from robotpolish.cell.spec import SurfaceSpec
+from robotpolish.outputs.figures import analysis_figures, compare_figure
+from robotpolish.planning.patterns import covering_density, periodic_covering
+from robotpolish.planning.toolpath import build_toolpath, pass_geometries
 
 PATTERNS = ("trochoid", "spade", "triangular")
 

@@ -3,7 +3,7 @@
 import pytest
 from conftest import CELLS
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
 
 

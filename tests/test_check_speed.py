@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 from scipy.spatial import cKDTree
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.checks.base import Tolerances
 from robotpolish.checks.motion import (
     _farthest_from_joint,
@@ -23,9 +23,9 @@ from robotpolish.checks.motion import (
     lever_arms,
     pair_weights,
 )
-from robotpolish.exporters._common import _HERMITE_CHUNK, _hermite5, hermite5
-from robotpolish.exporters.controller import NEAREST_VERTICES, _path_deviation, _segment_distances
-from robotpolish.model import _FK_CHUNK, _cos_sin, build_cell_model
+from robotpolish.model.scene import _FK_CHUNK, _cos_sin, build_cell_model
+from robotpolish.outputs.exporters._common import _HERMITE_CHUNK, _hermite5, hermite5
+from robotpolish.outputs.exporters.controller import NEAREST_VERTICES, _path_deviation, _segment_distances
 
 CELLS = Path(__file__).resolve().parent.parent / "cells"
 

@@ -1,6 +1,6 @@
 """Safety checks before export (robotpolish.checks): real cells, real models, no mocks.
 
-Each cell is planned once per module (``robotpolish.planner.plan_motion``) and verified once.
+Each cell is planned once per module (``robotpolish.planning.motion.plan_motion``) and verified once.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 from scipy.interpolate import CubicSpline
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.checks import (
     CHECKS,
     Check,
@@ -34,10 +34,10 @@ from robotpolish.checks.limits import (
     _program_segments,
 )
 from robotpolish.checks.reach import REFERENCE_CONTINUOUS, REFERENCE_SPLINE, _sample_count
-from robotpolish.executors import ForkingExecutor, SerialExecutor
-from robotpolish.planner import plan_motion
-from robotpolish.timing import JointLimits
-from robotpolish.toolpath import pass_geometries
+from robotpolish.planning.motion import plan_motion
+from robotpolish.planning.timing import JointLimits
+from robotpolish.planning.toolpath import pass_geometries
+from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor
 
 CELLS = Path(__file__).resolve().parent.parent / "cells"
 _PLANS: dict = {}

@@ -18,8 +18,8 @@ from conftest import CELLS, contact_cell, perturbed
 
 import robotpolish.analysis.contact as contact
 from robotpolish.analysis import ContactModel, ToolMotion, contact_map, surface_grid
-from robotpolish.cell import load_cell
-from robotpolish.toolpath import build_toolpath
+from robotpolish.cell.parse import load_cell
+from robotpolish.planning.toolpath import build_toolpath
 
 FIELDS = ("removal", "dwell", "contact_time", "tool_wear")
 
@@ -84,7 +84,7 @@ def test_row_lines_of_plane_and_cylinder_only(tmp_path):
 @pytest.mark.parametrize("tau", [0.02, 0.1033, 2.0])
 def test_servoj_ends_equal_the_recurrence(tau):
     """The blocked solution of the servoj lag model against its step-by-step recurrence."""
-    from robotpolish.exporters.controller import servoj_ends, servoj_path
+    from robotpolish.outputs.exporters.controller import servoj_ends, servoj_path
 
     rng = np.random.default_rng(3)
     n = 5000

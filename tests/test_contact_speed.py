@@ -35,15 +35,9 @@ from robotpolish.analysis import (
     steady_range,
     surface_grid,
 )
-from robotpolish.analysis.densities import (
-    CDF_BINS,
-    _reference_periodic,
-    _segment_histogram,
-    _segments,
-    _windows,
-)
+from robotpolish.analysis.densities import CDF_BINS, _reference_periodic, _segment_histogram, _segments, _windows
 from robotpolish.analysis.motion import _carrier_table, _interp_rows
-from robotpolish.toolpath import build_toolpath
+from robotpolish.planning.toolpath import build_toolpath
 
 RTOL = 1e-9
 

@@ -6,9 +6,9 @@ import os
 import numpy as np
 import pytest
 
-from robotpolish.exporters import _common
-from robotpolish.exporters._common import format_rows
-from robotpolish.exporters.joint_csv import fixed_columns_text
+from robotpolish.outputs.exporters import _common
+from robotpolish.outputs.exporters._common import format_rows
+from robotpolish.outputs.exporters.joint_csv import fixed_columns_text
 
 _C = _common._c_format_rows
 

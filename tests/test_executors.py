@@ -1,4 +1,4 @@
-"""robotpolish.executors: forked and serial calls give the same values and errors; the task graph
+"""robotpolish.runtime.executors: forked and serial calls give the same values and errors; the task graph
 runs each task once its inputs exist."""
 
 import os
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robotpolish.errors import CellError
-from robotpolish.executors import BACKGROUND_NICE, ForkingExecutor, SerialExecutor, Task, can_fork, run_graph
+from robotpolish.runtime.executors import BACKGROUND_NICE, ForkingExecutor, SerialExecutor, Task, can_fork, run_graph
 
 EXECUTORS = [SerialExecutor, ForkingExecutor]
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from robotpolish.errors import ExportError
-from robotpolish.exporters import EXPORTERS, ProgramInfo, export_program
-from robotpolish.exporters._common import split_steps
-from robotpolish.robots import Controller, RobotDefinition
-from robotpolish.trajectory import Trajectory
+from robotpolish.model.robots import Controller, RobotDefinition
+from robotpolish.outputs.exporters import EXPORTERS, ProgramInfo, export_program
+from robotpolish.outputs.exporters._common import split_steps
+from robotpolish.planning.trajectory import Trajectory
 
 sys.path.insert(0, str(Path(__file__).parent))
 import program_parsers as pp  # noqa: E402

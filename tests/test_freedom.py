@@ -16,10 +16,10 @@ import pytest
 
 import robotpolish as rp
 from robotpolish.cli import main
-from robotpolish.ik import CellIK, IKOptions, solve_toolpath
-from robotpolish.model import build_cell_model
-from robotpolish.planner import alternatives, plan_motion, screen_motion
-from robotpolish.toolpath import build_toolpath
+from robotpolish.model.scene import build_cell_model
+from robotpolish.planning.ik import CellIK, IKOptions, solve_toolpath
+from robotpolish.planning.motion import alternatives, plan_motion, screen_motion
+from robotpolish.planning.toolpath import build_toolpath
 
 CELLS = Path(__file__).resolve().parent.parent / "cells"
 TOL_POS = 1e-5  # [m]

@@ -1,10 +1,10 @@
-"""IK stage (robotpolish.ik) on real robot models: accuracy, free rotation, continuity, reach.
+"""IK stage (robotpolish.planning.ik) on real robot models: accuracy, free rotation, continuity, reach.
 
-Toolpaths are built here from :class:`robotpolish.toolpath.Pass` values (trochoids on a flat
+Toolpaths are built here from :class:`robotpolish.planning.toolpath.Pass` values (trochoids on a flat
 plate and on a sphere), and from ``build_toolpath`` on the example cells. Every check of the
 solved configurations uses a fresh Pinocchio model built from the URDF text, never the solver.
 
-Until ``robotpolish.model.build_cell_model`` exists, the cell model (robot URDF + ``world`` and
+Until ``robotpolish.model.scene.build_cell_model`` exists, the cell model (robot URDF + ``world`` and
 ``tcp`` links) is built by the private fixture below with the same contract.
 """
 
@@ -22,12 +22,13 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from robotpolish import executors, ik
-from robotpolish.cell import load_cell
-from robotpolish.executors import ForkingExecutor, SerialExecutor
-from robotpolish.ik.geometry import normalize
-from robotpolish.robots import Controller, RobotDefinition
-from robotpolish.toolpath import Pass, Toolpath
+from robotpolish.cell.parse import load_cell
+from robotpolish.model.robots import Controller, RobotDefinition
+from robotpolish.planning import ik
+from robotpolish.planning.ik.geometry import normalize
+from robotpolish.planning.toolpath import Pass, Toolpath
+from robotpolish.runtime import executors
+from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
 ROBOTS = ROOT / "robots"
@@ -43,7 +44,7 @@ MOUNT_RPY = (0.0, math.pi / 2, 0.0)
 
 def _model_module():
     try:
-        return importlib.import_module("robotpolish.model")
+        return importlib.import_module("robotpolish.model.scene")
     except ImportError:
         return None
 
@@ -118,12 +119,12 @@ def _reach(name: str) -> float:
 def cell_model(name: str = "ur10"):
     """The cell model of ``name`` at the origin, with the 150 mm right-angle spindle.
 
-    From ``robotpolish.model.build_cell_model`` (the plate cell with its robot replaced) once it
+    From ``robotpolish.model.scene.build_cell_model`` (the plate cell with its robot replaced) once it
     exists, else from the private fixture above.
     """
     if name not in _CACHE:
         mm = _model_module()
-        robots = importlib.import_module("robotpolish.robots")
+        robots = importlib.import_module("robotpolish.model.robots")
         if mm is not None and hasattr(mm, "build_cell_model") and hasattr(robots, "load_robot"):
             if not (ROBOTS / f"{name}.yaml").exists():
                 pytest.skip(f"robot definition robots/{name}.yaml does not exist yet")
@@ -265,7 +266,7 @@ def test_placo_follows_about_16_waypoints_a_loop_on_long_loops(caplog):
     assert ik.solver.follow_stride(ik.IKOptions(follow_stride=1), 500) == 1
     cm = cell_model("ur10")
     tp = toolpath([plate_pass(k, (0.75 + 0.03 * k, -0.04, 0.3), loops=8, spl=128) for k in range(2)], spl=128)
-    with caplog.at_level("INFO", logger="robotpolish.ik.passes"):
+    with caplog.at_level("INFO", logger="robotpolish.planning.ik.passes"):
         wide = ik.solve_toolpath(cm, tp, loop_time=0.5)
     assert caplog.text.count("placo every 8th waypoint, exact in between") == 2, caplog.text
     close = ik.solve_toolpath(cm, tp, loop_time=0.5, options=ik.IKOptions(follow_stride=4))
@@ -375,9 +376,9 @@ def test_each_robot_within_its_reach(name):
 
 
 def test_example_cells_if_the_toolpath_stage_exists():
-    tpmod = importlib.import_module("robotpolish.toolpath")
+    tpmod = importlib.import_module("robotpolish.planning.toolpath")
     if not hasattr(tpmod, "build_toolpath"):
-        pytest.skip("robotpolish.toolpath.build_toolpath does not exist yet")
+        pytest.skip("robotpolish.planning.toolpath.build_toolpath does not exist yet")
     cell = load_cell(ROOT / "cells" / "plate.yaml")
     tp = tpmod.build_toolpath(cell)
     mm = _model_module()

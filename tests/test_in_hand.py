@@ -16,12 +16,12 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 from test_plan import read_joints
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
 from robotpolish.errors import CellError
-from robotpolish.ik import CellIK
-from robotpolish.model import build_cell_model, home_check
-from robotpolish.outputs import read_toolpath_csv
+from robotpolish.model.scene import build_cell_model, home_check
+from robotpolish.outputs.folder import read_toolpath_csv
+from robotpolish.planning.ik import CellIK
 
 CELL = CELLS / "knee-in-hand.yaml"
 

@@ -1,5 +1,5 @@
 """The package's layers: a module imports only from its own layer or the ones below it, at module
-level (heavy optional imports go through robotpolish.heavy), and `ruff check` passes."""
+level (heavy optional imports go through robotpolish.runtime.heavy), and `ruff check` passes."""
 
 import ast
 import shutil
@@ -12,19 +12,25 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "robotpolish"
 
-#: lowest first; a module may import from its own layer and the ones before it
+#: the package's folders (and its few top-level modules), lowest first; a module may import from its
+#: own layer and the ones before it
 LAYERS = {
-    "core": {"_version", "errors", "cell", "surfaces", "robots", "model", "executors", "heavy", "progress",
-             "trajectory"},
-    "planning": {"carrier", "patterns", "toolpath", "ik", "timing", "planner", "budget", "corners"},
+    "root": {"_version", "errors"},
+    "runtime": {"runtime"},
+    "cell": {"cell"},
+    "model": {"model"},
+    "planning": {"planning"},
     "checks": {"checks"},
     "analysis": {"analysis"},
-    "io": {"exporters", "outputs", "figures", "report", "view"},
-    "pipeline": {"pipeline", "__init__", "placement", "sweep"},
-    "cli": {"cli", "__main__"},
+    "outputs": {"outputs"},
+    "pipeline": {"pipeline"},
+    "studies": {"studies"},
+    "cli": {"cli", "__main__", "__init__"},
 }
 RANK = {mod: i for i, (_, mods) in enumerate(LAYERS.items()) for mod in mods}
 HEAVY = {"placo", "toppra", "ruckig", "matplotlib", "meshcat", "ray"}
+#: the one module that imports the heavy optional libraries (lazily)
+HEAVY_HOME = ("runtime", "heavy")
 
 
 def _modules():
@@ -89,9 +95,9 @@ def test_imports_at_module_level_and_heavy_ones_in_one_place():
     for path, parts in _modules():
         for line, mod, top in _imports(path, parts):
             root = (mod or "").split(".")[0]
-            if root in HEAVY and parts != ("heavy",):
-                bad.append(f"{path.relative_to(ROOT)}:{line} imports {mod}: use robotpolish.heavy")
-            elif not top and parts != ("heavy",) and root != "__future__":
+            if root in HEAVY and parts != HEAVY_HOME:
+                bad.append(f"{path.relative_to(ROOT)}:{line} imports {mod}: use robotpolish.runtime.heavy")
+            elif not top and parts != HEAVY_HOME and root != "__future__":
                 bad.append(f"{path.relative_to(ROOT)}:{line} imports {mod} inside a function")
     assert not bad, "\n".join(bad)
 

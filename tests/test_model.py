@@ -11,11 +11,12 @@ import placo
 import pytest
 import yaml
 
-from robotpolish.cell import SurfaceSpec, load_cell
-from robotpolish.ik import solve_toolpath
-from robotpolish.model import _interference, _surface_triangles, build_cell_model, home_check
-from robotpolish.surfaces import _grid_faces
-from robotpolish.toolpath import build_toolpath
+from robotpolish.cell.parse import load_cell
+from robotpolish.cell.spec import SurfaceSpec
+from robotpolish.model.scene import _interference, _surface_triangles, build_cell_model, home_check
+from robotpolish.model.surfaces import _grid_faces
+from robotpolish.planning.ik import solve_toolpath
+from robotpolish.planning.toolpath import build_toolpath
 
 CELLS = Path(__file__).resolve().parent.parent / "cells"
 

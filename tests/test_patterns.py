@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from robotpolish.patterns import PATTERNS, corner_halfwidth, covering_density, pattern_uv, tri, wear_density
+from robotpolish.planning.patterns import PATTERNS, corner_halfwidth, covering_density, pattern_uv, tri, wear_density
 
 R, A = 0.012, 0.006
 

@@ -11,8 +11,8 @@ from conftest import CELLS
 import robotpolish as rp
 from robotpolish.cli import main
 from robotpolish.errors import CellError
-from robotpolish.placement import parse_region, place
-from robotpolish.sweep import cell_data
+from robotpolish.studies.place import parse_region, place
+from robotpolish.studies.sweep import cell_data
 
 OUT_OF_REACH = "cells/failing/out_of_reach.yaml"
 

@@ -7,10 +7,10 @@ import pytest
 from conftest import CELLS
 from scipy.spatial import cKDTree
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
-from robotpolish.model import build_cell_model
-from robotpolish.outputs import read_toolpath_csv
+from robotpolish.model.scene import build_cell_model
+from robotpolish.outputs.folder import read_toolpath_csv
 
 
 def read_joints(path):

@@ -14,16 +14,16 @@ import robotpolish as rp
 from robotpolish.analysis import ContactModel, ToolMotion, analyse, contact_map, surface_grid, triangular_feeds
 from robotpolish.analysis.densities import ideal_outer_share, periodic_cv
 from robotpolish.analysis.summary import COVERING_CV_LIMIT
-from robotpolish.cell import load_cell
-from robotpolish.corners import corner_loop_times
+from robotpolish.cell.parse import load_cell
 from robotpolish.errors import CellError
-from robotpolish.exporters import loop_time_cap, rapid
-from robotpolish.model import build_cell_model
-from robotpolish.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
+from robotpolish.model.scene import build_cell_model
+from robotpolish.outputs.exporters import loop_time_cap, rapid
 from robotpolish.pipeline import Plan
-from robotpolish.planner import plan_motion
-from robotpolish.timing import max_uniform_rate, pass_spline
-from robotpolish.toolpath import build_toolpath, pass_geometries
+from robotpolish.planning.corners import corner_loop_times
+from robotpolish.planning.motion import plan_motion
+from robotpolish.planning.patterns import corner_halfwidth, corner_quarters, corner_radius, tri
+from robotpolish.planning.timing import max_uniform_rate, pass_spline
+from robotpolish.planning.toolpath import build_toolpath, pass_geometries
 
 PHYS = {"process.preston": 1e-7, "process.force": 20.0, "tool.g_ratio": 4.0}  # mm²/N, N, -
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from robotpolish.cli import main
-from robotpolish.exporters import export_program
+from robotpolish.outputs.exporters import export_program
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_exporters import LANG, make_info, make_robot, make_trajectory  # noqa: E402

@@ -15,9 +15,9 @@ import robotpolish
 from robotpolish.checks import Tolerances
 from robotpolish.checks.reach import _check_reach
 from robotpolish.cli import main
-from robotpolish.exporters import EXPORTERS, coarse_step_advice, krl
-from robotpolish.exporters._common import on_clock
-from robotpolish.robots import load_robot
+from robotpolish.model.robots import load_robot
+from robotpolish.outputs.exporters import EXPORTERS, coarse_step_advice, krl
+from robotpolish.outputs.exporters._common import on_clock
 
 sys.path.insert(0, str(Path(__file__).parent))
 import program_parsers as pp  # noqa: E402

@@ -14,11 +14,11 @@ from conftest import CELLS
 from test_view import plate_program
 
 from robotpolish.analysis import ToolMotion, analyse
-from robotpolish.cell import load_cell
-from robotpolish.figures import Figure, analysis_figures, joint_figures, peak_envelope, rate_ratio, runs
-from robotpolish.heavy import pyplot
-from robotpolish.report import write_report
-from robotpolish.toolpath import build_toolpath, pass_geometries
+from robotpolish.cell.parse import load_cell
+from robotpolish.outputs.figures import Figure, analysis_figures, joint_figures, peak_envelope, rate_ratio, runs
+from robotpolish.outputs.report import write_report
+from robotpolish.planning.toolpath import build_toolpath, pass_geometries
+from robotpolish.runtime.heavy import pyplot
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -91,7 +91,7 @@ def test_report_shows_metrics_and_checks(written):
 
 
 def test_rate_ratio_is_one_at_constant_rate():
-    from robotpolish.trajectory import Trajectory
+    from robotpolish.planning.trajectory import Trajectory
 
     t = np.arange(0, 3, 0.01)
     pi = np.where(t < 1, -1, np.where(t < 2, 0, 1))

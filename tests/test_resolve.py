@@ -10,10 +10,10 @@ import pytest
 from conftest import CELLS
 
 import robotpolish as rp
-from robotpolish.cell import load_cell
-from robotpolish.ik import CellIK, resolve_pass, solve_toolpath
-from robotpolish.model import build_cell_model
-from robotpolish.toolpath import build_toolpath
+from robotpolish.cell.parse import load_cell
+from robotpolish.model.scene import build_cell_model
+from robotpolish.planning.ik import CellIK, resolve_pass, solve_toolpath
+from robotpolish.planning.toolpath import build_toolpath
 
 
 @pytest.mark.parametrize("name", ["knee.yaml", "plate-irb4600.yaml", "plate-kr16.yaml", "plate-m20ia.yaml"])

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from robotpolish.errors import CellError, RobotError
-from robotpolish.robots import (
+from robotpolish.model.robots import (
     ROBOTS_DIR,
     Controller,
     flange_reach,
@@ -260,8 +260,8 @@ def test_fanuc_controller_j3_is_the_forearm_angle_from_the_horizontal(j2, j3c):
 
 
 def test_fanuc_controller_ranges_are_the_makers_and_j3_below_minus_85_exports(tmp_path):
-    from robotpolish.exporters import ProgramInfo, export_program
-    from robotpolish.trajectory import Trajectory
+    from robotpolish.outputs.exporters import ProgramInfo, export_program
+    from robotpolish.planning.trajectory import Trajectory
 
     robot = load_robot("m20ia")
     lo, hi = robot.controller.ranges(robot.lower, robot.upper)

@@ -5,10 +5,10 @@ import re
 import numpy as np
 import pytest
 
-from robotpolish.cell import load_cell
+from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
-from robotpolish.exporters.sinumerik import fit_blocks
-from robotpolish.toolpath import pass_geometries
+from robotpolish.outputs.exporters.sinumerik import fit_blocks
+from robotpolish.planning.toolpath import pass_geometries
 
 _PO = re.compile(r"PO\[([XYZ])\]=\(([^)]*)\)")
 _WORD = re.compile(r"\b([XYZF]|PL|A3|B3|C3)=?(-?\d+(?:\.\d*)?)")

@@ -7,11 +7,11 @@ import math
 import pytest
 
 import robotpolish as rp
-from robotpolish import heavy
 from robotpolish.cli import main
 from robotpolish.errors import CellError, RobotpolishError
-from robotpolish.executors import one_blas_thread
-from robotpolish.sweep import parse_set, split_values, sweep, variant_yaml
+from robotpolish.runtime import heavy
+from robotpolish.runtime.executors import one_blas_thread
+from robotpolish.studies.sweep import parse_set, split_values, sweep, variant_yaml
 
 PLATE = "cells/plate.yaml"
 FIGURES = ("cycle_time_s", "min_feasible_loop_time_s", "wear_cv", "coverage_cv", "removal_cv",
@@ -49,7 +49,7 @@ def test_a_bad_value_is_named_before_anything_runs(tmp_path):
 
 def test_variant_files_keep_their_files(tmp_path):
     """A variant of a mesh cell names its mesh by an absolute path: it plans from anywhere."""
-    from robotpolish.sweep import cell_data
+    from robotpolish.studies.sweep import cell_data
     data = cell_data("cells/knee.yaml")
     f = tmp_path / "v.yaml"
     f.write_text(variant_yaml(data, {"pattern.type": "spade"}, name="knee variant"))

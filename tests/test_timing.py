@@ -20,9 +20,8 @@ import pinocchio as pin
 import pytest
 import ruckig
 
-from robotpolish.heavy import toppra
-from robotpolish.ik import JointPath, PassJoints
-from robotpolish.timing import (
+from robotpolish.planning.ik import JointPath, PassJoints
+from robotpolish.planning.timing import (
     JointLimits,
     TimeLaw,
     link_move,
@@ -31,7 +30,8 @@ from robotpolish.timing import (
     time_pass,
     time_program,
 )
-from robotpolish.timing.windows import WindowLaw, _law_excess, toppra_window, window_ranges
+from robotpolish.planning.timing.windows import WindowLaw, _law_excess, toppra_window, window_ranges
+from robotpolish.runtime.heavy import toppra
 
 DEG = np.pi / 180
 SPL = 64  # samples per loop

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from conftest import CELLS
 
-from robotpolish.carrier import read_cldata, read_points_csv, smooth
-from robotpolish.cell import load_cell
-from robotpolish.surfaces import CarrierPoints
-from robotpolish.toolpath import build_toolpath, pass_geometries
+from robotpolish.cell.parse import load_cell
+from robotpolish.model.surfaces import CarrierPoints
+from robotpolish.planning.carrier import read_cldata, read_points_csv, smooth
+from robotpolish.planning.toolpath import build_toolpath, pass_geometries
 
 
 def _wavy_carrier():

@@ -20,9 +20,9 @@ from urllib.parse import urlparse
 import numpy as np
 import pytest
 
-from robotpolish import view
 from robotpolish.cli import main
-from robotpolish.progress import Progress, progress
+from robotpolish.outputs import view
+from robotpolish.runtime.progress import Progress, progress
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -42,17 +42,17 @@ def plate_program():
     The real pipeline (toolpath, IK, timing); if IK or timing fails, a short interpolated
     trajectory between home and a few IK-free configurations stands in (meshes stay real).
     """
-    from robotpolish.cell import load_cell
-    from robotpolish.model import build_cell_model
-    from robotpolish.toolpath import build_toolpath
+    from robotpolish.cell.parse import load_cell
+    from robotpolish.model.scene import build_cell_model
+    from robotpolish.planning.toolpath import build_toolpath
 
     cell = load_cell(ROOT / "cells" / "plate.yaml")
     toolpath = build_toolpath(cell)
     cm = build_cell_model(cell)
     lim = {"lower": cm.robot.lower, "upper": cm.robot.upper}
     try:
-        from robotpolish.ik import approach_configurations, solve_toolpath
-        from robotpolish.timing import JointLimits, time_program
+        from robotpolish.planning.ik import approach_configurations, solve_toolpath
+        from robotpolish.planning.timing import JointLimits, time_program
 
         jl = JointLimits.from_robot(cm.robot, cell.limits.velocity_scale, cell.limits.acceleration_scale)
         jp = solve_toolpath(cm, toolpath, loop_time=cell.process.loop_time)
@@ -68,7 +68,7 @@ def plate_program():
 
 
 def _stand_in(cm):
-    from robotpolish.trajectory import Trajectory
+    from robotpolish.planning.trajectory import Trajectory
 
     h = cm.home
     keys = np.array([h, h + np.radians([30, 20, -30, 10, 0, 45]), h + np.radians([-20, 10, -10, 0, 20, -45]), h])

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robotpolish.surfaces import _grid_faces, write_stl
+from robotpolish.model.surfaces import _grid_faces, write_stl
 
 A, B, C = 90.0, 60.0, 30.0
 

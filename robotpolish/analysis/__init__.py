@@ -14,11 +14,11 @@ forward kinematics of a timed joint trajectory, so the same figures measure both
 - :mod:`.summary`: :func:`analyse` (both models on one motion), :func:`advice` and the
   comparison table.
 
-The figures of an analysis are drawn by :mod:`robotpolish.figures`. Units: SI inside (m, s).
+The figures of an analysis are drawn by :mod:`robotpolish.outputs.figures`. Units: SI inside (m, s).
 """
 
-from .contact import ContactMap, ContactModel, SurfaceGrid, contact_map, surface_grid
-from .densities import (
+from robotpolish.analysis.contact import ContactMap, ContactModel, SurfaceGrid, contact_map, surface_grid
+from robotpolish.analysis.densities import (
     COVER_BINS_PER_FEED,
     IDEAL_TOLERANCE,
     MARGIN,
@@ -27,8 +27,8 @@ from .densities import (
     kinematic_densities,
     steady_range,
 )
-from .motion import PatternCoordinates, ToolMotion, pattern_coordinates
-from .summary import (
+from robotpolish.analysis.motion import PatternCoordinates, ToolMotion, pattern_coordinates
+from robotpolish.analysis.summary import (
     COMPARE_COLUMNS,
     COVERING_CV_LIMIT,
     PROPORTIONALITY_LIMIT,

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..surfaces import Cylinder, Mesh, Plane, Sphere, make_surface
-from .densities import MARGIN, cv, max_min
-from .motion import ToolMotion
+from robotpolish.analysis.densities import MARGIN, cv, max_min
+from robotpolish.analysis.motion import ToolMotion
+from robotpolish.model.surfaces import Cylinder, Mesh, Plane, Sphere, make_surface
 
 log = logging.getLogger(__name__)
 
@@ -940,7 +940,7 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     elsewhere node by node.
 
     Args:
-        tool: :class:`~robotpolish.cell.ToolSpec` (radius, length, penetration, surface speed).
+        tool: :class:`~robotpolish.cell.spec.ToolSpec` (radius, length, penetration, surface speed).
         steady: optional (m,) bool, samples whose contact centres define the steady region along
             the carrier (default: all polishing samples; :func:`analyse` uses :func:`steady_range`).
         R: pattern half amplitude [m], for the steady region across the passes and ``tool_wear_cv``.

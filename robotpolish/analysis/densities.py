@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..patterns import pattern_uv
-from .motion import PatternCoordinates
+from robotpolish.analysis.motion import PatternCoordinates
+from robotpolish.planning.patterns import pattern_uv
 
 log = logging.getLogger(__name__)
 

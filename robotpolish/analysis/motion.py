@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..surfaces import Mesh
+from robotpolish.model.surfaces import Mesh
 
 # =============================================================================== motion
 
@@ -79,7 +79,8 @@ class ToolMotion:
 
     @classmethod
     def from_poses(cls, t, poses, pass_index) -> ToolMotion:
-        """From timed tool-frame poses, e.g. forward kinematics of a :class:`~robotpolish.trajectory.Trajectory`.
+        """From timed tool-frame poses, e.g. forward kinematics of a
+        :class:`~robotpolish.planning.trajectory.Trajectory`.
 
         Args:
             t: (m,) time [s].
@@ -99,7 +100,7 @@ class ToolMotion:
         """Evaluate the ideal pass geometry at given ``u`` [loops] and times ``t`` [s] (any time law).
 
         Args:
-            geometries: the cell's :class:`~robotpolish.toolpath.PassGeometry` list.
+            geometries: the cell's :class:`~robotpolish.planning.toolpath.PassGeometry` list.
             pass_index: (m,) pass of each sample (-1: link, the pose is then NaN).
             u: (m,) pattern parameter [loops].
             t: (m,) time [s].

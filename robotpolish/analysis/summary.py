@@ -11,10 +11,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..patterns import pattern_uv
-from ..toolpath import pass_geometries
-from .contact import ContactMap, ContactModel, SurfaceGrid, _stripe_ratio, contact_map, surface_grid
-from .densities import (
+from robotpolish.analysis.contact import ContactMap, ContactModel, SurfaceGrid, _stripe_ratio, contact_map, surface_grid
+from robotpolish.analysis.densities import (
     COVER_BINS_PER_FEED,
     IDEAL_TOLERANCE,
     MARGIN,
@@ -23,7 +21,9 @@ from .densities import (
     periodic_cv,
     steady_range,
 )
-from .motion import PatternCoordinates, ToolMotion, pattern_coordinates
+from robotpolish.analysis.motion import PatternCoordinates, ToolMotion, pattern_coordinates
+from robotpolish.planning.patterns import pattern_uv
+from robotpolish.planning.toolpath import pass_geometries
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +107,7 @@ def analyse(motion: ToolMotion, cell, geometries=None, contact: bool = True, gri
     """Kinematic densities and (optionally) the contact model of ``motion`` on ``cell``.
 
     Args:
-        geometries: the cell's pass geometries (default: :func:`~robotpolish.toolpath.pass_geometries`;
+        geometries: the cell's pass geometries (default: :func:`~robotpolish.planning.toolpath.pass_geometries`;
             pass the ones the motion was made from if the corner rounding differs).
         grid: contact grid (default: :func:`surface_grid` of the cell).
         model: the contact model (default: :meth:`ContactModel.from_cell`, the cell's Preston
@@ -239,7 +239,7 @@ class Advice:
         text: the line shown in report.json and report.html.
         figure: the metric key the change improves.
         better: ``lower`` or ``higher``: which way is an improvement of ``figure``.
-        changes: cell overrides in the cell file's own units (:func:`~robotpolish.cell.load_cell`),
+        changes: cell overrides in the cell file's own units (:func:`~robotpolish.cell.spec.load_cell`),
             e.g. ``{"pattern.a": 5.333}``; empty when the finding has no cell-level remedy.
     """
 
@@ -289,10 +289,10 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
         timing: optional timing metrics: ``time_proportionality_error`` (max ``|du/dt T - 1|``),
             ``time_share_off_rate`` (share of polishing time off the rate), ``min_loop_time_s`` /
             ``min_feasible_loop_time_s``.
-        corner: optional :class:`~robotpolish.corners.CornerRounding` of the plan (for the loop time at
+        corner: optional :class:`~robotpolish.planning.corners.CornerRounding` of the plan (for the loop time at
             which sharp corners hold); else it is estimated from the rounding.
         loop_time_cap: optional ``(seconds, format)``: the longest loop time at which every pass still
-            fits one piece of that program format (:func:`robotpolish.exporters.loop_time_cap`). A
+            fits one piece of that program format (:func:`robotpolish.outputs.exporters.loop_time_cap`). A
             longer loop time is then advised without a change: the passes must be shortened first.
     """
     m = analysis.metrics

@@ -1,6 +1,6 @@
 """Safety checks before export: reach, limits and collisions of the trajectory that is sent.
 
-:func:`verify` looks at the resampled joint trajectory (:class:`robotpolish.trajectory.Trajectory`)
+:func:`verify` looks at the resampled joint trajectory (:class:`robotpolish.planning.trajectory.Trajectory`)
 as exported, independently of how it was produced, and densely enough to catch what happens
 between samples:
 
@@ -22,11 +22,11 @@ from __future__ import annotations
 import logging
 import time
 
-from .base import CHECK_NAMES, Check, CheckResult, Tolerances, Verification
-from .collision import CollisionCheck
-from .limits import LimitsCheck
-from .motion import collision_configurations, interval_motion_bounds, lever_arms
-from .reach import ReachCheck
+from robotpolish.checks.base import CHECK_NAMES, Check, CheckResult, Tolerances, Verification
+from robotpolish.checks.collision import CollisionCheck
+from robotpolish.checks.limits import LimitsCheck
+from robotpolish.checks.motion import collision_configurations, interval_motion_bounds, lever_arms
+from robotpolish.checks.reach import ReachCheck
 
 log = logging.getLogger(__name__)
 
@@ -50,18 +50,18 @@ def verify(cell_model, trajectory, toolpath, *, limits, tolerances: Tolerances =
     """Check the exported trajectory: reach (tool poses), limits (and rate), collisions.
 
     Args:
-        cell_model: :class:`robotpolish.model.CellModel` of the cell.
-        trajectory: :class:`robotpolish.trajectory.Trajectory`, what is exported.
-        toolpath: :class:`robotpolish.toolpath.Toolpath` the trajectory must follow (its
+        cell_model: :class:`robotpolish.model.scene.CellModel` of the cell.
+        trajectory: :class:`robotpolish.planning.trajectory.Trajectory`, what is exported.
+        toolpath: :class:`robotpolish.planning.toolpath.Toolpath` the trajectory must follow (its
             ``geometries``, when it carries them, are the reach check's reference).
-        limits: :class:`robotpolish.timing.JointLimits` (already scaled by the cell's ``limits``);
+        limits: :class:`robotpolish.planning.timing.JointLimits` (already scaled by the cell's ``limits``);
             position limits are the robot's (``cell_model.robot.lower/upper``).
         tolerances: :class:`Tolerances`.
-        program: the :class:`robotpolish.timing.TimedProgram` the trajectory came from, if any: its
+        program: the :class:`robotpolish.planning.timing.TimedProgram` the trajectory came from, if any: its
             segments are re-evaluated densely (>= 1 kHz), its pass splines at the IK waypoints,
             and failures are named by segment. Everything else uses the samples only.
         executor: where the collision check runs (an object whose ``submit(fn, *args)`` returns a
-            call with ``result()``, see :mod:`robotpolish.executors`), while reach and limits
+            call with ``result()``, see :mod:`robotpolish.runtime.executors`), while reach and limits
             run here meanwhile; None: all three here, in turn. The results are the same.
 
     Returns:

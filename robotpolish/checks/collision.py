@@ -23,9 +23,9 @@ from bisect import bisect_left
 import numpy as np
 import pinocchio as pin
 
-from ..model import reset_gjk_guesses
-from .base import CheckResult, Tolerances, first_message, segment_of, where
-from .motion import collision_inputs, pair_weights
+from robotpolish.checks.base import CheckResult, Tolerances, first_message, segment_of, where
+from robotpolish.checks.motion import collision_inputs, pair_weights
+from robotpolish.model.scene import reset_gjk_guesses
 
 __all__ = ["CollisionCheck"]
 

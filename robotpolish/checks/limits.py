@@ -23,7 +23,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import CheckResult, Tolerances, first_message, rate_line, segment_of, where
+from robotpolish.checks.base import CheckResult, Tolerances, first_message, rate_line, segment_of, where
 
 __all__ = ["LimitsCheck"]
 

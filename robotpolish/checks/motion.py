@@ -22,7 +22,7 @@ from __future__ import annotations
 import coal
 import numpy as np
 
-from .base import Tolerances
+from robotpolish.checks.base import Tolerances
 
 __all__ = ["lever_arms", "interval_motion_bounds", "collision_configurations"]
 

@@ -2,12 +2,12 @@
 
 Forward kinematics at every polishing sample against the toolpath at the sample's ``u``: the
 continuous toolpath the toolpath's samples were taken from (``Toolpath.geometries``, the
-:class:`~robotpolish.toolpath.PassGeometry` of each pass) when the toolpath carries it; else a
+:class:`~robotpolish.planning.toolpath.PassGeometry` of each pass) when the toolpath carries it; else a
 cubic spline through the samples. The position error is split along the surface normal (it
 changes the penetration, i.e. the pressure) and tangentially (it shifts the pattern).
 
 Tolerances: ``position_m`` (0.01 mm) and ``axis_rad`` (0.01 deg) at the IK waypoints (when the
-:class:`~robotpolish.timing.TimedProgram` is given, its pass splines are evaluated at the
+:class:`~robotpolish.planning.timing.TimedProgram` is given, its pass splines are evaluated at the
 waypoints' ``u``) and, between waypoints, ``position_m`` along the normal and ``axis_rad`` on the
 axis; tangentially ``tangential_chord_fraction`` (1/4) of the longest chord between toolpath
 samples. Why: the joint spline through the waypoints rounds the sharp reversals of the Spade and
@@ -25,7 +25,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import CheckResult, Tolerances, first_message, unit, where
+from robotpolish.checks.base import CheckResult, Tolerances, first_message, unit, where
 
 __all__ = ["ReachCheck", "REFERENCE_CONTINUOUS", "REFERENCE_SPLINE"]
 

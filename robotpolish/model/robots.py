@@ -1,0 +1,497 @@
+"""Robot library: definitions in ``robots/<model>.yaml`` and their URDFs.
+
+A definition names a URDF (a file beside it, or a file of an installed package such as
+``example-robot-data:ur_description/urdf/ur10_robot.urdf``), the flange frame, the joint order,
+the home pose, velocity/acceleration/jerk limits, the controller's axis convention and the link
+pairs that self-collision checks skip. :func:`load_robot` validates all of it and converts to SI;
+position limits come from the URDF.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import logging
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from robotpolish.cell.loader import Node, Reader, read_yaml
+from robotpolish.errors import CellError, RobotError
+
+log = logging.getLogger(__name__)
+
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+LANGUAGES = ("urscript", "krl", "rapid", "fanuc")
+N_AXES = 6
+
+
+@dataclass(frozen=True)
+class Controller:
+    """How the robot's controller numbers its axes.
+
+    controller angle = sign * model angle + offset (per joint), after the J2/J3 coupling of
+    robots with a parallel linkage: ``J3' = J3 - j23_factor * J2`` on model angles (FANUC:
+    the controller's J3 is the forearm angle from the horizontal, ``j23_factor = 1``).
+    """
+
+    language: str  # urscript | krl | rapid | fanuc
+    sign: np.ndarray  # (6,) +1 / -1
+    offset: np.ndarray  # (6,) [rad]
+    sample_time: float | None = None  # [s] the controller's interpolation (servo, IPO, ITP) period
+    j23_factor: float = 0.0  # J3_controller = J3_model - j23_factor * J2_model (before sign/offset)
+    lower: np.ndarray | None = None  # (6,) joint ranges in the controller's own convention [rad],
+    upper: np.ndarray | None = None  # as the maker publishes them (None: from the model limits)
+
+    def to_controller(self, q: np.ndarray) -> np.ndarray:
+        """Model joint angles [rad] -> controller joint angles [rad] (broadcasts over rows)."""
+        q = np.asarray(q, dtype=float)
+        if self.j23_factor:
+            q = q.copy()
+            q[..., 2] = q[..., 2] - self.j23_factor * q[..., 1]
+        return q * self.sign + self.offset
+
+    def ranges(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) joint ranges in the controller's convention [rad]: the stated ones, else
+        the model limits ``lower``/``upper`` mapped through sign and offset (valid only without a
+        coupling: a coupled joint's range is not the image of the limit vectors)."""
+        if self.lower is not None and self.upper is not None:
+            return np.asarray(self.lower, float), np.asarray(self.upper, float)
+        if self.j23_factor:
+            raise RobotError("a controller with a J2/J3 coupling needs its own joint ranges "
+                             "(controller.limits.lower/upper)")
+        a = np.asarray(lower, float) * self.sign + self.offset
+        b = np.asarray(upper, float) * self.sign + self.offset
+        return np.minimum(a, b), np.maximum(a, b)
+
+    def fit_range(self, c: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9):
+        """Shift each joint of the controller angles ``c`` (m, 6) [rad] by one whole number of turns
+        (the same for every row, so a path stays continuous) to lie inside the controller ranges.
+
+        Returns ``(shifted c, turns (6,) int, excess (6,) [rad])``: ``excess[j]`` is how far joint j
+        stays outside its range with the best shift (0 when it fits)."""
+        lo, hi = self.ranges(lower, upper)
+        c = np.array(c, dtype=float, ndmin=2)
+        turns = np.zeros(c.shape[1], dtype=int)
+        excess = np.zeros(c.shape[1])
+        two_pi = 2.0 * np.pi
+        for j in range(c.shape[1]):
+            cmin, cmax = c[:, j].min(), c[:, j].max()
+            if cmin >= lo[j] - tol and cmax <= hi[j] + tol:
+                continue
+            k_lo = int(np.ceil((lo[j] - tol - cmin) / two_pi))
+            k_hi = int(np.floor((hi[j] + tol - cmax) / two_pi))
+            if k_lo > k_hi:
+                ks = range(k_hi - 1, k_lo + 2)
+                bad = [max(lo[j] - (cmin + k * two_pi), (cmax + k * two_pi) - hi[j]) for k in ks]
+                excess[j] = float(min(bad))
+                continue
+            k = 0 if k_lo <= 0 <= k_hi else (k_lo if abs(k_lo) <= abs(k_hi) else k_hi)
+            c[:, j] += k * two_pi
+            turns[j] = k
+        return c, turns, excess
+
+    def from_controller(self, c: np.ndarray) -> np.ndarray:
+        """Controller joint angles [rad] -> model joint angles [rad]."""
+        q = (np.asarray(c, dtype=float) - self.offset) * self.sign
+        if self.j23_factor:
+            q[..., 2] = q[..., 2] + self.j23_factor * q[..., 1]
+        return q
+
+
+@dataclass(frozen=True)
+class RobotDefinition:
+    """One robot of the library (or a user's definition file), SI units.
+
+    Attributes:
+        name: model name, e.g. ``ur10``.
+        file: the definition file it was read from.
+        urdf: absolute path of the URDF.
+        package_dirs: folders that ``package://`` URIs resolve against.
+        flange: frame the tool mount is relative to (z out of the flange).
+        joints: joint names, the order of every joint array and exported axis.
+        home: (6,) home configuration [rad].
+        lower, upper: (6,) joint position limits [rad] (from the URDF unless overridden).
+        velocity: (6,) [rad/s]; acceleration: (6,) [rad/s^2]; jerk: (6,) [rad/s^3].
+        controller: sign/offset convention and program language.
+        disabled_pairs: link pairs skipped by self-collision checks (adjacent links only).
+        description: one line: maker, model, source of the figures.
+        source: where the kinematics and limits come from (free text).
+        datasheet_reach: maker's reach figure [m] (as the maker defines it), or None.
+    """
+
+    name: str
+    file: Path
+    urdf: Path
+    package_dirs: tuple[Path, ...]
+    flange: str
+    joints: tuple[str, ...]
+    home: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    controller: Controller
+    disabled_pairs: tuple[tuple[str, str], ...]
+    description: str = ""
+    source: str = ""
+    datasheet_reach: float | None = None
+
+
+# --------------------------------------------------------------------------- package files
+
+
+def _package_share(package: str) -> Path:
+    """The ``share`` folder of an installed cmeel package (``package://`` URIs resolve there)."""
+    try:
+        dist = importlib.metadata.distribution(package)
+    except importlib.metadata.PackageNotFoundError:
+        raise RobotError(f"package {package!r} is not installed (pip install {package})") from None
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        if "share" in parts and package in parts:
+            i = parts.index("share")
+            return Path(dist.locate_file(Path(*parts[: i + 1]))).resolve()
+    raise RobotError(f"package {package!r} has no share/{package} folder")
+
+
+def _resolve_urdf(value: str, file: Path) -> tuple[Path, tuple[Path, ...]]:
+    """``package:relative/path`` or a path relative to the definition file -> (urdf, package dirs)."""
+    m = re.fullmatch(r"([A-Za-z0-9_.\-]+):(?!//)(.+)", value)
+    if m and not Path(value).is_absolute() and len(m.group(1)) > 1:
+        share = _package_share(m.group(1))
+        robots = share / m.group(1) / "robots"
+        urdf = robots / m.group(2)
+        return urdf, (share,)
+    urdf = (file.parent / value).resolve()
+    return urdf, (urdf.parent, file.parent.resolve())
+
+
+# --------------------------------------------------------------------------- URDF facts
+
+
+@dataclass(frozen=True)
+class _UrdfInfo:
+    links: tuple[str, ...]
+    joints: dict  # name -> (type, parent link, child link, lower, upper, velocity)
+    root: str
+
+
+def _read_urdf(urdf: Path, file: Path, key: str, line: int | None) -> _UrdfInfo:
+    try:
+        tree = ET.parse(urdf)
+    except (OSError, ET.ParseError) as exc:
+        raise RobotError(f"cannot read URDF {urdf}: {exc}", file, key, line) from None
+    root = tree.getroot()
+    links = tuple(l.get("name") for l in root.findall("link"))
+    joints = {}
+    children = set()
+    for j in root.findall("joint"):
+        lim = j.find("limit")
+        get = (lambda k, lim=lim: float(lim.get(k)) if lim is not None and lim.get(k) is not None else np.nan)
+        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        children.add(child)
+        joints[j.get("name")] = (j.get("type"), parent, child, get("lower"), get("upper"), get("velocity"))
+    roots = [l for l in links if l not in children]
+    if len(roots) != 1:
+        raise RobotError(f"URDF {urdf} must have exactly one root link, found {roots}", file, key, line)
+    return _UrdfInfo(links, joints, roots[0])
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _joint_range(r) -> tuple[np.ndarray, np.ndarray]:
+    """``{lower: [...], upper: [...]}`` [deg] of a robot file, per axis, in radians: checked and done."""
+    lower = r.vector("lower", N_AXES, angle=True)
+    upper = r.vector("upper", N_AXES, angle=True)
+    r.done()
+    if np.any(lower >= upper):
+        raise r.node.error("every lower limit must be below its upper limit")
+    return lower, upper
+
+
+def _as_robot_error(exc: CellError) -> RobotError:
+    if isinstance(exc, RobotError):
+        return exc
+    return RobotError(exc.reason, exc.file, exc.key, exc.line)
+
+
+def library_names() -> list[str]:
+    """Names of the robots in ``robots/`` (sorted)."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
+
+
+def load_robot(model: str, base_dir: Path | None = None) -> RobotDefinition:
+    """Load and validate a robot definition.
+
+    Args:
+        model: a library name (``robots/<model>.yaml``) or a path to a definition file
+            (``.yaml``/``.yml``), relative to ``base_dir``.
+        base_dir: folder relative paths are taken from (the cell file's folder); default cwd.
+
+    Raises:
+        RobotError: unknown model, missing file or URDF, wrong key, wrong length, joint or flange
+            not in the URDF, home outside the limits. The message names file, key path and line.
+    """
+    model = str(model)
+    looks_like_path = model.endswith((".yaml", ".yml")) or "/" in model or "\\" in model
+    if not looks_like_path:
+        file = ROBOTS_DIR / f"{model}.yaml"
+        if not file.is_file():
+            raise RobotError(f"unknown robot model {model!r}; the library has: {', '.join(library_names())}"
+                             " (or give a path to a robot definition file)", None, "robot.model")
+    else:
+        file = Path(model)
+        if not file.is_absolute():
+            file = Path(base_dir or Path.cwd()) / file
+        file = file.resolve()
+        if not file.is_file():
+            raise RobotError(f"robot definition file not found: {file}", None, "robot.model")
+    return _load_file(file)
+
+
+@functools.lru_cache(maxsize=32)
+def _load_cached(file: Path, mtime: float) -> RobotDefinition:
+    return _parse(file)
+
+
+def _load_file(file: Path) -> RobotDefinition:
+    return _load_cached(file, file.stat().st_mtime)
+
+
+def _parse(file: Path) -> RobotDefinition:
+    try:
+        data, lines = read_yaml(file)
+        if data is None:
+            raise RobotError("the robot definition file is empty", file)
+        r = Reader(Node(data, "", 1, file, lines), 1.0)
+        name = r.str("name")
+        description = r.str("description", required=False, default="")
+        source = r.str("source", required=False, default="")
+        reach = r.number("reach", required=False, positive=True)
+
+        un = r._get("urdf", True)
+        if not isinstance(un.value, str):
+            raise un.error("expected a URDF path or package:path")
+        urdf, package_dirs = _resolve_urdf(un.value, file)
+        if not urdf.is_file():
+            raise un.error(f"URDF not found: {urdf}")
+        info = _read_urdf(urdf, file, un.path, un.line)
+
+        fn = r._get("flange", True)
+        flange = r.str("flange")
+        if flange not in info.links:
+            raise fn.error(f"flange {flange!r} is not a link of {urdf.name}; links: {', '.join(info.links)}")
+
+        jn = r._get("joints", True)
+        if not isinstance(jn.value, list) or len(jn.value) != N_AXES:
+            got = len(jn.value) if isinstance(jn.value, list) else repr(jn.value)
+            raise jn.error(f"expected a list of {N_AXES} joint names, got {got}")
+        movable = [k for k, v in info.joints.items() if v[0] in ("revolute", "continuous", "prismatic")]
+        for i, j in enumerate(jn.value):
+            if j not in info.joints or info.joints[j][0] not in ("revolute", "continuous"):
+                raise jn.error(f"joint {j!r} is not a revolute joint of {urdf.name}; joints: {', '.join(movable)}", i)
+        joints = tuple(jn.value)
+        if len(set(joints)) != N_AXES:
+            raise jn.error("joint names must be distinct")
+        extra = [m for m in movable if m not in joints]
+        if extra:
+            raise jn.error(f"{urdf.name} has movable joints not listed here: {', '.join(extra)}")
+        _check_chain(info, joints, flange, jn)
+
+        lower = np.array([info.joints[j][3] for j in joints])
+        upper = np.array([info.joints[j][4] for j in joints])
+        for i, j in enumerate(joints):
+            if info.joints[j][0] == "continuous" or not np.isfinite(lower[i]) or not np.isfinite(upper[i]):
+                lower[i], upper[i] = -2 * np.pi, 2 * np.pi
+        urdf_vel = np.array([info.joints[j][5] for j in joints])
+
+        home = r.vector("home", N_AXES, angle=True)
+        lim = r.sub("limits")
+        velocity = lim.vector("velocity", N_AXES, required=False, angle=True, positive=True)
+        if velocity is None:
+            if not np.all(np.isfinite(urdf_vel) & (urdf_vel > 0)):
+                raise lim.node.error("the URDF has no velocity limit for every joint; give limits.velocity",
+                                     "velocity")
+            velocity = urdf_vel
+        acceleration = lim.vector("acceleration", N_AXES, angle=True, positive=True)
+        jerk = lim.vector("jerk", N_AXES, angle=True, positive=True)
+        pos = lim.sub("position", required=False)  # optional override [deg]: {lower: [...], upper: [...]}
+        if pos:
+            lower, upper = _joint_range(pos)
+        lim.done()
+        for i in range(N_AXES):
+            if not lower[i] <= home[i] <= upper[i]:
+                raise r.node.error(f"home of {joints[i]} is {np.degrees(home[i]):.3f} deg, outside the limits "
+                                   f"[{np.degrees(lower[i]):.3f}, {np.degrees(upper[i]):.3f}] deg", f"home[{i}]")
+
+        c = r.sub("controller")
+        language = c.str("language", choices=LANGUAGES)
+        sn = c._get("sign", False)
+        sign = c.vector("sign", N_AXES, required=False, default=np.ones(N_AXES))
+        if sn is not None and not np.all(np.isin(sign, (-1.0, 1.0))):
+            raise sn.error("every sign must be 1 or -1")
+        offset = c.vector("offset", N_AXES, required=False, default=np.zeros(N_AXES), angle=True)
+        sample_time = c.number("sample_time", required=False, positive=True, maximum=1.0)
+        j23 = c.number("j23_factor", required=False, default=0.0)
+        crange = c.sub("limits", required=False)  # the maker's joint ranges, controller convention [deg]
+        c_lower = c_upper = None
+        if crange:
+            c_lower, c_upper = _joint_range(crange)
+        elif j23:
+            raise c.node.error("a J2/J3 coupling (j23_factor) needs the controller's own joint ranges: "
+                               "controller.limits {lower: [...], upper: [...]} [deg]")
+        c.done()
+        controller = Controller(language, sign, offset, sample_time, j23, c_lower, c_upper)
+        c_home = controller.to_controller(home)
+        lo_c, hi_c = controller.ranges(lower, upper)
+        for i in range(N_AXES):
+            if not lo_c[i] - 1e-9 <= c_home[i] <= hi_c[i] + 1e-9:
+                raise r.node.error(f"home of {joints[i]} is {np.degrees(c_home[i]):.3f} deg in the controller's "
+                                   f"convention, outside its range [{np.degrees(lo_c[i]):.3f}, "
+                                   f"{np.degrees(hi_c[i]):.3f}] deg", f"home[{i}]")
+
+        disabled: list[tuple[str, str]] = []
+        col = r.sub("collision", required=False)
+        if col:
+            dn = col._get("disabled_pairs", False)
+            if dn is not None:
+                if not isinstance(dn.value, list):
+                    raise dn.error("expected a list of [link, link] pairs")
+                for i, p in enumerate(dn.value):
+                    if not (isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p)):
+                        raise dn.error("expected a pair [link, link]", i)
+                    for x in p:
+                        if x not in info.links:
+                            raise dn.error(f"link {x!r} is not in {urdf.name}", i)
+                    disabled.append((p[0], p[1]))
+            col.done()
+        r.done()
+    except CellError as exc:
+        raise _as_robot_error(exc) from None
+
+    return RobotDefinition(name, file, urdf, package_dirs, flange, joints, home, lower, upper, velocity,
+                           acceleration, jerk, controller, tuple(disabled), description, source, reach)
+
+
+def _check_chain(info: _UrdfInfo, joints, flange: str, node) -> None:
+    """The listed joints must be the chain root -> flange, in that order."""
+    parent_of = {v[2]: (k, v[1]) for k, v in info.joints.items()}
+    chain = []
+    link = flange
+    while link in parent_of:
+        jname, link = parent_of[link]
+        if info.joints[jname][0] != "fixed":
+            chain.append(jname)
+    chain.reverse()
+    if tuple(chain) != tuple(joints):
+        raise node.error(f"joints must be the chain from {info.root} to {flange} in order: {', '.join(chain)}")
+
+
+def list_robots() -> list[RobotDefinition]:
+    """Every robot of the library, sorted by name."""
+    return [load_robot(n) for n in library_names()]
+
+
+# --------------------------------------------------------------------------- URDF text
+
+
+def urdf_text(robot: RobotDefinition) -> str:
+    """The robot's URDF with every ``package://`` URI rewritten to an absolute path."""
+    text = robot.urdf.read_text()
+
+    def repl(m):
+        rel = m.group(1)
+        for d in robot.package_dirs:
+            p = d / rel
+            if p.is_file():
+                return str(p)
+        # package://<pkg>/<path>: try <dir>/<path> too (ROS package folders named differently)
+        tail = rel.split("/", 1)[1] if "/" in rel else rel
+        for d in robot.package_dirs:
+            p = d / tail
+            if p.is_file():
+                return str(p)
+        raise RobotError(f"mesh not found: package://{rel} (searched {', '.join(map(str, robot.package_dirs))})",
+                         robot.urdf)
+
+    return re.sub(r"package://([^\"'<>\s]+)", repl, text)
+
+
+# --------------------------------------------------------------------------- summary
+
+
+def kinematics_only(text: str) -> str:
+    """URDF text without visual and collision elements (for kinematics-only loaders)."""
+    root = ET.fromstring(text)
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for e in link.findall(tag):
+                link.remove(e)
+    return ET.tostring(root, encoding="unicode")
+
+
+@functools.lru_cache(maxsize=32)
+def _reach_cached(urdf: Path, flange: str, joints: tuple, lower: tuple, upper: tuple):
+    model = pin.buildModelFromXML(kinematics_only(urdf.read_text()))
+    data = model.createData()
+    fid = model.getFrameId(flange)
+    idx = [model.joints[model.getJointId(j)].idx_q for j in joints]
+    lo, hi = np.array(lower), np.array(upper)
+    shoulder_joint = model.getJointId(joints[1])
+
+    def fk(x):
+        q = np.zeros(model.nq)
+        q[idx] = x
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[fid].translation.copy(), data.oMi[shoulder_joint].translation.copy()
+
+    def neg_radius(x):
+        p, _ = fk(x)
+        return -np.hypot(p[0], p[1])
+
+    def neg_shoulder(x):
+        p, s = fk(x)
+        return -np.linalg.norm(p - s)
+
+    rng = np.random.default_rng(0)
+    best_r, best_s = 0.0, 0.0
+    bounds = list(zip(lo, hi))
+    for _ in range(8):
+        x0 = np.clip(rng.uniform(lo, hi), lo, hi)
+        x0[0] = 0.0
+        for fun, which in ((neg_radius, "r"), (neg_shoulder, "s")):
+            res = minimize(fun, x0, method="L-BFGS-B", bounds=bounds)
+            if which == "r":
+                best_r = max(best_r, -res.fun)
+            else:
+                best_s = max(best_s, -res.fun)
+    return float(best_r), float(best_s)
+
+
+def flange_reach(robot: RobotDefinition) -> tuple[float, float]:
+    """(max distance of the flange origin from the base z axis [m],
+    max distance of the flange origin from the shoulder (joint 2 origin) [m]), within the limits."""
+    return _reach_cached(robot.urdf, robot.flange, robot.joints, tuple(robot.lower), tuple(robot.upper))
+
+
+def robot_summary(robot: RobotDefinition) -> dict:
+    """One row for ``robotpolish robots``: name, axes, reach [m], controller language, source."""
+    reach, _ = flange_reach(robot)
+    return {
+        "name": robot.name,
+        "description": robot.description,
+        "axes": len(robot.joints),
+        "reach_m": round(reach, 4),
+        "datasheet_reach_m": robot.datasheet_reach,
+        "controller": robot.controller.language,
+        "source": robot.source or str(robot.urdf),
+        "file": str(robot.file),
+    }

@@ -1,0 +1,208 @@
+"""Fanuc TP in ASCII (``.ls``): ``/PROG``, ``/ATTR``, ``/MN``, ``/POS``, ``/END``.
+
+Shape of ``program.ls`` (``program_2.ls`` ... are the further pieces when split)::
+
+    /PROG  PROGRAM
+    /ATTR
+    ...
+    LINE_COUNT    = 1007;
+    ...
+    /MN
+       1:  ! robotpolish program ;
+       ...
+       9:J P[1] 10% FINE    ;
+      10:J P[2] 8msec CNT100    ;
+       ...
+    1007:  CALL PROGRAM_2    ;
+    /POS
+    P[1]{
+       GP1:
+        UF : 0, UT : 1,
+        J1=    54.957 deg,    J2=     1.992 deg,    J3=    -9.918 deg,
+        J4=    -0.350 deg,    J5=   -80.016 deg,    J6=    80.094 deg
+    };
+    /END
+
+Motion: ``J P[i] <t>msec CNT100`` is a joint move whose speed is given as a time: the move
+takes ``t`` ms, and CNT100 blends into the next point without slowing down, so each step
+takes its sample time. The last point of the program is ``FINE``. Joint positions in
+``/POS`` are ``J1= ... deg`` (joint representation, no configuration string needed).
+Clock: every step time is a whole multiple of the ITP interpolation period
+(``robot.controller.sample_time``, 8 ms); a trajectory on another clock is resampled to the
+multiple nearest its sample time, and the last step is lengthened to a whole period
+(:func:`~._common.on_clock`; the robot holds its final pose). Model of CNT100 over these short
+segments: :mod:`.controller` (``blend``, ``f = 1/2``).
+Values are printed with 3 decimals as the controller lists them: at most 0.0005 deg off.
+Sources: Fanuc motion instruction syntax (motion type, position, speed in %, sec or msec,
+termination FINE/CNT; aleksandarhaber.com/fanuc-motion-instructions, mh142.com/wiki/
+Motion_Instructions); ``.ls`` layout from controller ASCII backups in public repositories
+(``/ATTR`` keys, ``/POS`` joint records ``J1= ... deg``; a TP grammar test file with
+``J P[1] 100msec CNT R[1]``).
+
+Joint convention: ``robot.controller`` (sign/offset and the J2/J3 coupling: Fanuc's J3 is
+measured from the horizontal, ``J3 = J3_model - j23_factor * J2``), checked against the maker's
+ranges in that convention (``controller.limits`` of the robot file).
+
+Limit: ``MAX_LINES`` = 9999 ``/MN`` lines per program, the TP listing's four-digit line
+numbers and RoboDK's Fanuc post-processor default (``MAX_LINES_X_PROG = 9999``, "maximum
+number of lines per program. It will then generate multiple pages (files)"). Pieces run one
+after another through ``CALL``; cuts are moved into link moves where there is one.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+import numpy as np
+
+from robotpolish.errors import ExportError
+from robotpolish.model.robots import RobotDefinition
+from robotpolish.outputs.exporters._common import (
+    ProgramInfo,
+    check_name,
+    check_on_clock,
+    clock_step,
+    comment_lines,
+    controller_joints,
+    format_rows,
+    on_clock,
+    piece_names,
+    rest_cuts,
+    step_times,
+    write_all,
+)
+from robotpolish.outputs.exporters.controller import TOLERANCE, _round_as_written, blend_path, deviation
+from robotpolish.planning.trajectory import Trajectory
+
+LANGUAGE = "fanuc"
+MAX_LINES = 9999
+COMMENT_WIDTH = 30  # TP comment text kept short enough for the pendant
+START_PERCENT = 10
+
+
+def _comment_lines(lines: list[str]) -> list[str]:
+    return comment_lines(lines, COMMENT_WIDTH)
+
+
+def step_msec(dt: np.ndarray, period: float | None = None) -> np.ndarray:
+    """(m,) whole-millisecond step times; ExportError unless each step is a whole number of ms
+    (and of the ITP ``period`` when given)."""
+    ms = dt * 1000.0
+    inner = ms[1:]
+    if np.any(np.abs(inner - np.round(inner)) > 1e-3):
+        k = int(np.argmax(np.abs(inner - np.round(inner)))) + 1
+        raise ExportError(
+            f"fanuc: step {k} lasts {dt[k] * 1000:.4f} ms; Fanuc msec speeds are whole "
+            "milliseconds, so plan with a whole-millisecond export.sample_time (e.g. 0.008)")
+    check_on_clock(dt, period, "fanuc")
+    out = np.round(ms)
+    out[0] = 0.0
+    return out
+
+
+def samples(trajectory: Trajectory, robot: RobotDefinition) -> Trajectory:
+    """The trajectory on the ITP clock."""
+    return on_clock(trajectory, clock_step(robot, trajectory.sample_time, "fanuc"))
+
+
+#: lines of a TP program kept for its header comments, start move and CALL when sizing a pass
+HEADER_ALLOWANCE = 100
+
+
+def longest_pass(robot: RobotDefinition, sample_time: float) -> float:
+    """The longest polishing pass [s] one TP program holds at the export sample time [s] (a pass
+    is never split): ``MAX_LINES`` less :data:`HEADER_ALLOWANCE` motion lines."""
+    return (MAX_LINES - HEADER_ALLOWANCE) * clock_step(robot, sample_time, "fanuc")
+
+
+def predict(trajectory: Trajectory, robot: RobotDefinition, tcp_poses, tolerance: float = TOLERANCE):
+    """:class:`~.controller.ControllerPrediction` of CNT100 joint moves over this program's points."""
+    sent = samples(trajectory, robot)
+    q = _round_as_written(np.asarray(sent.q, float), robot, 3, True)
+    t = np.asarray(sent.t, float)
+    f = np.full(len(t), 0.5)
+    model = {"name": "blend", "cnt": 100, "f": 0.5, "step_s": float(sent.sample_time)}
+    return deviation("fanuc", model, trajectory, sent, lambda tq: blend_path(t, q, f, tq), tcp_poses, robot,
+                     tolerance, ("servo acceleration filters (ACC1/ACC2) not modelled",))
+
+
+def _attr(prog: str, line_count: int, comment: str) -> str:
+    now = _dt.datetime.now()
+    stamp = f"DATE {now:%y-%m-%d}  TIME {now:%H:%M:%S}"
+    return (f"/PROG  {prog}\n/ATTR\nOWNER\t\t= MNEDITOR;\nCOMMENT\t\t= \"{comment}\";\n"
+            f"PROG_SIZE\t= 0;\nCREATE\t\t= {stamp};\nMODIFIED\t= {stamp};\n"
+            f"FILE_NAME\t= ;\nVERSION\t\t= 0;\nLINE_COUNT\t= {line_count};\n"
+            "MEMORY_SIZE\t= 0;\nPROTECT\t\t= READ_WRITE;\n"
+            "TCD:  STACK_SIZE\t= 0,\n      TASK_PRIORITY\t= 50,\n      TIME_SLICE\t= 0,\n"
+            "      BUSY_LAMP_OFF\t= 0,\n      ABORT_REQUEST\t= 0,\n      PAUSE_REQUEST\t= 0;\n"
+            "DEFAULT_GROUP\t= 1,*,*,*,*;\nCONTROL_CODE\t= 00000000 00000000;\n")
+
+
+def _pos(deg: np.ndarray) -> str:
+    idx = np.arange(1, len(deg) + 1)
+    rec = ("P[%d]{\n   GP1:\n\tUF : 0, UT : 1,\n"
+           "\tJ1=%10.3f deg,\tJ2=%10.3f deg,\tJ3=%10.3f deg,\n"
+           "\tJ4=%10.3f deg,\tJ5=%10.3f deg,\tJ6=%10.3f deg\n};\n")
+    return format_rows(rec, np.column_stack([idx, deg]))
+
+
+def _program(prog: str, comments: list[str], start: bool, deg: np.ndarray, ms: np.ndarray,
+             last: bool, call: str | None) -> str:
+    """One ``.ls`` file: ``deg`` are its points in order, ``ms`` their step times (for the
+    first point of the main program, ``start`` makes it the slow FINE move)."""
+    lines = [f"  ! {c} ;" for c in comments]
+    if start:
+        lines.append(f"J P[1] {START_PERCENT}% FINE    ;")
+    first = 2 if start else 1
+    n = len(deg)
+    k = np.arange(first, n + 1)
+    line_no = np.arange(len(lines) + 1, len(lines) + 1 + len(k))
+    head = "".join(f"{i:4d}:{text}\n" for i, text in enumerate(lines, start=1))
+    body = format_rows("%4d:J P[%d] %dmsec CNT100    ;\n",
+                       np.column_stack([line_no, k, ms[first - 1:]]))
+    if last and body:
+        cut = body.rfind("CNT100")
+        body = body[:cut] + "FINE  " + body[cut + 6:]
+    count = len(lines) + len(k)
+    if call:
+        count += 1
+        body += f"{count:4d}:  CALL {call}    ;\n"
+    numbered = head + body
+    return (_attr(prog, count, "robotpolish") + "/MN\n" + numbered + "/POS\n"
+            + _pos(deg) + "/END\n")
+
+
+def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+                  max_lines: int = MAX_LINES) -> dict[str, str]:
+    """``{file name: text}``: ``program.ls`` first, then the pieces in order."""
+    name = check_name(info.program_name)
+    sent = samples(trajectory, robot)
+    deg = np.degrees(controller_joints(sent, robot))
+    ms = step_msec(step_times(sent), robot.controller.sample_time)
+    head = _comment_lines(info.header_lines()
+                          + ["joints deg, controller convention"])
+    overhead = len(head) + 2  # start move + CALL
+    if max_lines - overhead < 1:
+        raise ExportError(f"fanuc: max_lines {max_lines} leaves no room for motion lines")
+    pieces = rest_cuts(sent, max_lines - overhead, "fanuc")
+    progs = piece_names(name.upper(), len(pieces))
+    texts = {}
+    for k, ((s, e), prog) in enumerate(zip(pieces, progs)):
+        call = progs[k + 1] if k + 1 < len(progs) else None
+        last = call is None
+        if k == 0:
+            texts[f"{prog.lower()}.ls"] = _program(
+                prog, head, True, deg[0:e], ms[0:e], last, call)
+        else:
+            note = _comment_lines([f"{name} piece {k + 1}/{len(pieces)}"])
+            texts[f"{prog.lower()}.ls"] = _program(
+                prog, note, False, deg[s:e], ms[s:e], last, call)
+    return texts
+
+
+def export(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+           out_dir: Path, max_lines: int = MAX_LINES) -> list[Path]:
+    """Write ``program.ls`` (and ``program_<k>.ls`` pieces); returns their paths."""
+    texts = program_texts(trajectory, robot, info, max_lines)
+    return write_all({Path(out_dir) / n: t for n, t in texts.items()})

@@ -1,0 +1,173 @@
+"""ABB RAPID: ``CONST jointtarget`` arrays and ``MoveAbsJ ... \\T:=dt`` in a FOR loop.
+
+Shape (``program.mod``; a long trajectory adds ``program_2.mod`` ... one piece each)::
+
+    MODULE program
+      ! robotpolish program ... (header)
+      CONST jointtarget q_start := [[j1,...,j6],[9E9,9E9,9E9,9E9,9E9,9E9]];
+      CONST jointtarget q_1{n} := [[[...],[9E9,...]], ...];
+      CONST num dt_1{n} := [0.008, ...];
+      PROC main()
+        MoveAbsJ q_start\\NoEOffs, v100, fine, tool0;
+        run_1;
+      ENDPROC
+      PROC run_1()
+        FOR i FROM 1 TO n DO
+          MoveAbsJ q_1{i}\\NoEOffs, v1000\\T:=dt_1{i}, z1, tool0;
+        ENDFOR
+      ENDPROC
+    ENDMODULE
+
+``MoveAbsJ [\\Conc] ToJointPos [\\ID] [\\NoEOffs] Speed [\\V] | [\\T] Zone [\\Z] [\\Inpos] Tool
+[\\WObj]``: ``\\T`` is "the total time in seconds during which the robot moves" and replaces
+the speed data, so each step takes exactly its sample time; ``jointtarget`` is
+``[robax, extax]`` in degrees, and ``9E9`` marks an external axis that is not present.
+Sources: ABB Technical reference manual RAPID Instructions, Functions and Data types
+(3HAC050917), MoveAbsJ and jointtarget; ABB RAPID overview (3HAC050947).
+Zones and clock: the step times are whole multiples of the controller period
+(``robot.controller.sample_time``, 4 ms; the trajectory's own 8 ms samples are kept), the last
+step lengthened to a whole step (:func:`~._common.on_clock`). Each timed point has the zone
+``z0`` (0.3 mm TCP zone; the controller shrinks a zone larger than half a segment), which keeps
+the corner path between two 8 ms segments within a few micrometres of the plan
+(:mod:`.controller`, ``blend``; ``z1`` would cut the pattern's corners by more); the last point
+of the program is a ``fine`` point (the robot stops exactly on it). ``fine`` at every sample
+would stop at each one. RAPID ``num`` is a 32-bit float: about 7 significant digits, 1e-5 deg at
+100 deg, inside the 0.001 deg budget.
+
+Look-ahead: RAPID runs ahead of the motion by a few move instructions; short segments executed
+from a FOR loop over ``CONST`` arrays are cheap to interpret, but 8 ms segments are at the edge
+of what the planner is designed for (corner-path failures 50024 are reported for very short
+segments). ABB's streaming interface (EGM, 4 ms) keeps the resolution without that risk but needs
+an external sensor server, which these offline programs do not have.
+
+Limits (engineering choice, stated): at most ``MAX_STEPS`` = 5000 steps per array, routine
+and module (40 s at 8 ms, so that a pass fits one piece). The manuals give no hard element
+limit for an array; RAPID data live in the program memory and a module is loaded and edited
+whole on the FlexPendant, so a long program is split into modules of one piece each, run one
+after another from ``main``, cut only in link moves (:func:`~._common.rest_cuts`), never in a
+pass. Indentation is 2 spaces, rapidchecker's default ``indentation_size``, so no
+``rapidchecker.toml`` is needed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from robotpolish.model.robots import RobotDefinition
+from robotpolish.outputs.exporters._common import (
+    ProgramInfo,
+    check_name,
+    check_on_clock,
+    clock_step,
+    comment_lines,
+    controller_joints,
+    format_rows,
+    on_clock,
+    piece_names,
+    rest_cuts,
+    step_times,
+    write_all,
+)
+from robotpolish.outputs.exporters.controller import TOLERANCE, _round_as_written, blend_path, deviation
+from robotpolish.planning.trajectory import Trajectory
+
+LANGUAGE = "rapid"
+MAX_STEPS = 5000
+COMMENT_WIDTH = 76  # RAPID lines kept within 80 characters with their "  ! " marker
+ZONE_MM = 0.3  # z0
+DIGITS_DEG = 6
+ZONE = "z0"
+EXTAX = "[9E9,9E9,9E9,9E9,9E9,9E9]"
+
+
+def _jointtarget_rows(deg: np.ndarray, indent: str) -> str:
+    vec = ",".join([f"%.{DIGITS_DEG}f"] * deg.shape[1])
+    return format_rows(f"{indent}[[{vec}],{EXTAX}],\n", deg).rstrip(",\n")
+
+
+def _piece_text(k: int, deg: np.ndarray, dt: np.ndarray, tool: str, last: bool) -> tuple[str, str]:
+    """(data declarations, routine) of piece ``k``; the program's last point is a fine point."""
+    n = len(deg)
+    data = (f"  CONST jointtarget q_{k}{{{n}}} := [\n{_jointtarget_rows(deg, '    ')}];\n"
+            f"  CONST num dt_{k}{{{n}}} := [\n"
+            + format_rows("    %.6f,\n", dt).rstrip(",\n") + "];\n")
+    loop_n = n - 1 if last else n
+    body = ""
+    if loop_n >= 1:
+        body = (f"    FOR i FROM 1 TO {loop_n} DO\n"
+                f"      MoveAbsJ q_{k}{{i}}\\NoEOffs, v1000\\T:=dt_{k}{{i}}, {ZONE}, {tool};\n"
+                f"    ENDFOR\n")
+    if last:
+        body += f"    MoveAbsJ q_{k}{{{n}}}\\NoEOffs, v1000\\T:=dt_{k}{{{n}}}, fine, {tool};\n"
+    proc = f"  PROC run_{k}()\n{body}  ENDPROC\n"
+    return data, proc
+
+
+def samples(trajectory: Trajectory, robot: RobotDefinition) -> Trajectory:
+    """The trajectory on the controller's clock (step: the multiple of its period nearest the
+    trajectory's sample time)."""
+    return on_clock(trajectory, clock_step(robot, trajectory.sample_time, "rapid"))
+
+
+def longest_pass(robot: RobotDefinition, sample_time: float) -> float:
+    """The longest polishing pass [s] one piece holds at the export sample time [s] (a pass is
+    never split): ``MAX_STEPS`` steps, less the two the link moves around it need at least."""
+    return (MAX_STEPS - 2) * clock_step(robot, sample_time, "rapid")
+
+
+def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+                  max_steps: int = MAX_STEPS) -> dict[str, str]:
+    """``{file name: text}`` of every module, the main module first."""
+    name = check_name(info.program_name)
+    sent = samples(trajectory, robot)
+    deg = np.degrees(controller_joints(sent, robot))
+    dt = step_times(sent)
+    check_on_clock(dt, robot.controller.sample_time, "rapid")
+    pieces = rest_cuts(sent, max_steps, "rapid")
+    lines = info.header_lines() + ["joints [deg], controller convention; 9E9 = no external axis",
+                                   f"steps {sent.sample_time * 1e3:g} ms, zone {ZONE}, last point fine"]
+    header = "".join(f"  ! {c}\n" for c in comment_lines(lines, COMMENT_WIDTH))
+    start = format_rows(
+        "  CONST jointtarget q_start := [[" + ",".join([f"%.{DIGITS_DEG}f"] * deg.shape[1])
+        + f"],{EXTAX}];\n", deg[:1])
+    calls = "".join(f"    run_{k};\n" for k in range(1, len(pieces) + 1))
+    main = (f"  PROC main()\n"
+            f"    MoveAbsJ q_start\\NoEOffs, v100, fine, {info.tool};\n"
+            f"{calls}"
+            f"  ENDPROC\n")
+    texts = {}
+    one = len(pieces) == 1
+    d1, p1 = _piece_text(1, deg[slice(*pieces[0])], dt[slice(*pieces[0])], info.tool, one)
+    texts[f"{name}.mod"] = (f"MODULE {name}\n{header}{start}{d1}{main}{p1}ENDMODULE\n")
+    for k, ((s, e), mod) in enumerate(zip(pieces[1:], piece_names(name, len(pieces))[1:]), start=2):
+        d, p = _piece_text(k, deg[s:e], dt[s:e], info.tool, k == len(pieces))
+        texts[f"{mod}.mod"] = (
+            f"MODULE {mod}\n  ! robotpolish program {name}: piece {k} of {len(pieces)}, "
+            f"steps {s}..{e - 1}\n{d}{p}ENDMODULE\n")
+    return texts
+
+
+def predict(trajectory: Trajectory, robot: RobotDefinition, tcp_poses, tolerance: float = TOLERANCE,
+            zone_mm: float = ZONE_MM):
+    """:class:`~.controller.ControllerPrediction` of joint moves with ``zone_mm`` corner zones."""
+    sent = samples(trajectory, robot)
+    q = _round_as_written(np.asarray(sent.q, float), robot, DIGITS_DEG, True)
+    t = np.asarray(sent.t, float)
+    p = tcp_poses(q)[:, :3, 3]
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1) * 1e3  # [mm]
+    f = np.zeros(len(t))
+    near = np.minimum(seg[:-1], seg[1:])
+    f[1:-1] = np.minimum(0.5, zone_mm / np.maximum(near, 1e-9))
+    pieces = rest_cuts(sent, MAX_STEPS, "rapid")
+    model = {"name": "blend", "zone_mm": zone_mm, "step_s": float(sent.sample_time), "pieces": len(pieces)}
+    return deviation("rapid", model, trajectory, sent, lambda tq: blend_path(t, q, f, tq), tcp_poses, robot,
+                     tolerance)
+
+
+def export(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+           out_dir: Path, max_steps: int = MAX_STEPS) -> list[Path]:
+    """Write ``program.mod`` (and ``program_<k>.mod`` pieces); returns their paths."""
+    texts = program_texts(trajectory, robot, info, max_steps)
+    return write_all({Path(out_dir) / n: t for n, t in texts.items()})

@@ -1,0 +1,144 @@
+"""Universal Robots URScript: one ``servoj`` per sample.
+
+Shape of ``program.script``::
+
+    # robotpolish program ... (header)
+    def program():
+      movej([q0...], a=..., v=...)            # to the start, 10 % of the slowest joint
+      servoj([r1...], 0, 0, 0.008000, 0.03, 2000)
+      ...                                     # one line per sample
+      stopj(...)
+    end
+    program()
+
+``servoj(q, a, v, t, lookahead_time, gain)``: q joint positions [rad], base -> wrist 3; a and
+v are not used; t is the time the command controls the robot (blocking) [s];
+lookahead_time in [0.03, 0.2] s; gain in [100, 2000]. The controller wants a new set-point
+every control period: ``t = 0.008`` s on CB3, ``0.002`` s on e-Series.
+Sources: URScript manual, servoj (universal-robots.com/manuals/EN/HTML/SW5_20/Content/
+prod-scriptmanual/G5/servoj_qavt0-008lookahead_time.htm) and UR article "ServoJ command"
+(universal-robots.com/articles/ur/programming/servoj-command).
+
+Timing on the controller's clock: the program's step is the controller period nearest the
+trajectory's sample time (whole multiple of ``robot.controller.sample_time``: 8 ms on CB3, 2 ms on
+e-Series); a trajectory on another clock is resampled to it (:func:`~._common.on_clock`, quintic
+Hermite through its samples) and the last step is lengthened to a whole step (the robot holds its
+final pose), so there is no zero-length or sub-period servoj. :func:`samples` returns what is
+sent, for the checks.
+
+Filter: ``servoj`` follows its set-point through a first-order lag ``tau = lookahead_time +
+1/gain`` (:mod:`.controller`); at the defaults (0.1 s, 300) that is 0.103 s, which rounds a 0.5 s
+pattern loop visibly. The exporter uses the quickest filter the manual allows (lookahead 0.03 s,
+gain 2000: tau 0.0305 s; the manual's instability warning is about noisy or infrequent
+set-points, and these are smooth and sent every period) and pre-compensates it: each set-point
+is the one that brings the modelled joint exactly onto the plan at the end of its period
+(``feedforward=False`` sends the plan's own samples). :func:`predict` states the deviation.
+
+Lines, not a list-and-loop: a URScript list literal of thousands of poses is parsed as one
+expression, and the manual states no limit for it, whereas one servoj per line is what UR's
+own examples stream. No splitting: a script is sent whole (secondary interface / program
+node); very long scripts load slowly, and the limit is not documented, so none is imposed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from robotpolish.errors import ExportError
+from robotpolish.model.robots import RobotDefinition
+from robotpolish.outputs.exporters._common import (
+    ProgramInfo,
+    check_name,
+    check_on_clock,
+    clock_step,
+    comment_lines,
+    controller_joints,
+    format_rows,
+    on_clock,
+    safe_joint_speed,
+    step_times,
+    write_all,
+)
+from robotpolish.outputs.exporters.controller import (
+    TOLERANCE,
+    _round_as_written,
+    deviation,
+    servoj_ends,
+    servoj_feedforward,
+    servoj_path,
+)
+from robotpolish.planning.trajectory import Trajectory
+
+LANGUAGE = "urscript"
+DIGITS_RAD = 8  # 1e-8 rad = 6e-7 deg
+COMMENT_WIDTH = 100  # URScript comments run to the end of the line; kept readable
+LOOKAHEAD_TIME = 0.03  # [s], range [0.03, 0.2]
+GAIN = 2000.0  # range [100, 2000]
+
+
+def _step(trajectory: Trajectory, robot: RobotDefinition) -> float:
+    return clock_step(robot, trajectory.sample_time, "urscript")
+
+
+def samples(trajectory: Trajectory, robot: RobotDefinition) -> Trajectory:
+    """The planned motion on the controller's clock (what each servoj's end is meant to reach)."""
+    return on_clock(trajectory, _step(trajectory, robot))
+
+
+def set_points(sent: Trajectory, lookahead_time: float, gain: float, feedforward: bool) -> np.ndarray:
+    """(m, 6) model-convention set-points [rad] written for ``sent``'s samples."""
+    if not feedforward:
+        return np.asarray(sent.q, float)
+    return servoj_feedforward(np.asarray(sent.t, float), np.asarray(sent.q, float), lookahead_time + 1.0 / gain)
+
+
+def program_text(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+                 lookahead_time: float = LOOKAHEAD_TIME, gain: float = GAIN, feedforward: bool = True) -> str:
+    """The whole ``program.script`` text."""
+    name = check_name(info.program_name)
+    if not 0.03 <= lookahead_time <= 0.2:
+        raise ExportError(f"urscript: lookahead_time {lookahead_time} s outside [0.03, 0.2]")
+    if not 100 <= gain <= 2000:
+        raise ExportError(f"urscript: gain {gain} outside [100, 2000]")
+    sent = samples(trajectory, robot)
+    r = set_points(sent, lookahead_time, gain, feedforward)
+    c = controller_joints(replace(sent, q=r), robot)
+    dt = step_times(sent)
+    check_on_clock(dt, robot.controller.sample_time, "urscript")
+    v, a = safe_joint_speed(robot)
+    vec = ", ".join([f"%.{DIGITS_RAD}f"] * c.shape[1])
+    start = format_rows(f"  movej([{vec}], a=%.4f, v=%.4f)\n", np.r_[c[0], a, v][None])
+    steps = format_rows(
+        f"  servoj([{vec}], 0, 0, %.6f, {lookahead_time:g}, {gain:g})\n",
+        np.column_stack([c[1:], dt[1:]]))
+    lines = info.header_lines() + [
+        "joints [rad], controller convention, base -> wrist 3",
+        f"servoj set-points {'pre-compensated for' if feedforward else 'not compensated for'} the "
+        f"lookahead/gain filter (tau {lookahead_time + 1 / gain:.4f} s)"]
+    head = "".join(f"# {line}\n" for line in comment_lines(lines, COMMENT_WIDTH))
+    return (f"{head}def {name}():\n{start}{steps}  stopj({a:.4f})\nend\n{name}()\n")
+
+
+def predict(trajectory: Trajectory, robot: RobotDefinition, tcp_poses, tolerance: float = TOLERANCE,
+            lookahead_time: float = LOOKAHEAD_TIME, gain: float = GAIN, feedforward: bool = True):
+    """:class:`~.controller.ControllerPrediction` of the servoj filter on this program."""
+    sent = samples(trajectory, robot)
+    tau = lookahead_time + 1.0 / gain
+    r = _round_as_written(set_points(sent, lookahead_time, gain, feedforward), robot, DIGITS_RAD, False)
+    t = np.asarray(sent.t, float)
+    model = {"name": "servoj", "lookahead_time_s": lookahead_time, "gain": gain, "tau_s": tau,
+             "feedforward": feedforward}
+    q_end = servoj_ends(t, r, r[0], tau)  # once for the whole program, not per pass
+    return deviation("urscript", model, trajectory, sent, lambda tq: servoj_path(t, r, r[0], tau, tq, q_end),
+                     tcp_poses, robot, tolerance)
+
+
+def export(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
+           out_dir: Path, lookahead_time: float = LOOKAHEAD_TIME,
+           gain: float = GAIN, feedforward: bool = True) -> list[Path]:
+    """Write ``out_dir/<program_name>.script``; returns its path."""
+    text = program_text(trajectory, robot, info, lookahead_time, gain, feedforward)
+    return write_all({Path(out_dir) / f"{info.program_name}.script": text})

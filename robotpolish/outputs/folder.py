@@ -1,0 +1,173 @@
+"""Output folders that appear complete or not at all, and the plain-text outputs."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import re
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from robotpolish.errors import RobotpolishError, Terminated
+from robotpolish.outputs.exporters.joint_csv import fixed_columns_text
+from robotpolish.planning.toolpath import Toolpath
+
+#: what robotpolish writes into an output folder (an older output has no marker file)
+OUTPUT_NAMES = re.compile(r"(report\.(json|html)|view\.html|toolpath\.csv|joints\.csv|trajectory\.json|"
+                          r"compare\.(txt|json|png)|[\w-]+\.png|program(_\d+)?\.(script|src|dat|mod|ls|mpf))")
+#: set when the user asked the program to stop (the command line's SIGTERM handler): a folder is
+#: then never moved into place, even where the signal's exception was swallowed on the way (Python
+#: ignores exceptions raised in at-fork handlers, finalisers and the like)
+STOP_REQUESTED = threading.Event()
+#: the file in every output folder that lists what robotpolish wrote there
+MARKER = ".robotpolish"
+
+
+def _foreign(out: Path) -> list[str]:
+    """The entries of an existing output folder that robotpolish did not write."""
+    listed = None
+    marker = out / MARKER
+    if marker.is_file():
+        try:
+            listed = set(json.loads(marker.read_text())["files"])
+        except (OSError, ValueError, KeyError, TypeError):
+            listed = None
+    return sorted(p.name for p in out.iterdir() if p.name != MARKER and not (
+        p.name in listed if listed is not None else (p.is_file() and OUTPUT_NAMES.fullmatch(p.name))))
+
+
+def check_output(out) -> Path:
+    """The absolute output folder ``out``, or an error (exit 2) when writing it could lose a file:
+    the working folder or one above it, a file, a folder holding files robotpolish did not write."""
+    try:
+        return _check_output(out)
+    except OSError as exc:  # a name too long, a folder we may not read, ...
+        raise RobotpolishError(f"{out}: cannot write there: {exc.strerror or exc}") from None
+
+
+def _check_output(out) -> Path:
+    if str(out).strip() == "":
+        raise RobotpolishError("the output folder is empty text: name a folder, e.g. -o out/cell")
+    out = Path(out).resolve()
+    cwd = Path.cwd().resolve()
+    if out == cwd or out in cwd.parents:
+        raise RobotpolishError(f"{out}: the output folder is the working folder or one above it; its contents "
+                               "would be replaced: name a new folder, e.g. -o out/cell")
+    if out.exists() and not out.is_dir():
+        raise RobotpolishError(f"{out}: exists and is not a folder")
+    if out.is_dir():
+        foreign = _foreign(out)
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+            raise RobotpolishError(f"{out}: holds files robotpolish did not write ({shown}); it would replace "
+                                   "the folder whole: name a new or empty folder")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RobotpolishError(f"{out}: {parent} is a file, not a folder")
+            break
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale(out: Path) -> None:
+    """Temporary folders of earlier runs that were killed (their process is gone)."""
+    for p in out.parent.glob(f".{out.name}.tmp-*"):
+        m = re.fullmatch(rf"\.{re.escape(out.name)}\.tmp-(\d+)-\w+", p.name)
+        if m and p.is_dir() and not _alive(int(m.group(1))):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def output_dir(out: Path):
+    """Yield a temporary folder beside ``out``; on success it replaces ``out`` whole.
+
+    On any exception (and on SIGINT or SIGTERM, which the command line raises as exceptions) the
+    temporary folder is removed and ``out`` is left as it was, so a folder that looks complete
+    always is. A folder that holds files robotpolish did not write (or the working folder
+    itself) is refused before anything is written (:func:`check_output`). The folder gets a
+    marker file (``.robotpolish``) listing what was written; two runs into one folder replace it
+    one after the other (a lock beside it), never mixed.
+    """
+    out = check_output(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _remove_stale(out)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-{os.getpid()}-", dir=out.parent))
+        tmp.chmod(0o755)
+    except OSError as exc:
+        raise RobotpolishError(f"{out}: cannot write there: {exc.strerror or exc}") from None
+    try:
+        yield tmp
+        if STOP_REQUESTED.is_set():
+            raise Terminated()
+        files = sorted(p.name for p in tmp.iterdir())
+        (tmp / MARKER).write_text(json.dumps({"written_by": "robotpolish", "files": files}, indent=1) + "\n")
+        with _lock(out):
+            check_output(out)  # again: another run may have written meanwhile
+            old = None
+            if out.exists():
+                old = out.parent / f".{out.name}.tmp-{os.getpid()}-old"
+                out.rename(old)
+            tmp.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise RobotpolishError(f"{out}: cannot write there: {exc.strerror or exc}") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """An exclusive lock on ``out``'s replacement (a lock file beside it, removed afterwards)."""
+    path = out.parent / f".{out.name}.lock"
+    while True:
+        f = open(path, "a")
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            same = os.fstat(f.fileno()).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:  # the holder before us removed it: lock the new one
+            same = False
+        if same:
+            break
+        f.close()
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+        f.close()
+
+
+def toolpath_csv_text(toolpath: Toolpath) -> str:
+    """``toolpath.csv``: header ``pass,u,x,y,z,ax,ay,az``; TCP [m] and unit tool axis, world frame."""
+    blocks = [np.column_stack([np.full(len(p), p.index), p.u, p.positions, p.axes]) for p in toolpath.passes]
+    return "pass,u,x,y,z,ax,ay,az\n" + fixed_columns_text(np.concatenate(blocks), [None, 6, *[9] * 6])
+
+
+def write_toolpath_csv(path: Path, toolpath: Toolpath) -> None:
+    """Write :func:`toolpath_csv_text` to ``path``."""
+    Path(path).write_text(toolpath_csv_text(toolpath))
+
+
+def read_toolpath_csv(path: Path) -> dict:
+    """Read ``toolpath.csv`` back: arrays ``pass``, ``u``, ``positions`` (n, 3), ``axes`` (n, 3)."""
+    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {"pass": a[:, 0].astype(int), "u": a[:, 1], "positions": a[:, 2:5], "axes": a[:, 5:8]}

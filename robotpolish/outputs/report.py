@@ -1,0 +1,258 @@
+"""The HTML report a process engineer reads: ``report.html`` and its PNG figures beside it.
+
+:func:`write_report` writes into ``out_dir``:
+
+- ``report.html``: the cell summary, the check results (green / red), the advice, the metrics
+  table and the figures, as relative ``<img src="...png">`` links (the folder is the unit you copy).
+- the figures (:class:`robotpolish.outputs.figures.Figure`) as PNG files under their names: first the
+  joint and rate figures (:func:`robotpolish.outputs.figures.joint_figures`), then the others (wear,
+  covering, removal from :func:`robotpolish.outputs.figures.analysis_figures`).
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import math
+import os
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from robotpolish.outputs.figures import Figure, joint_figures
+
+log = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------- HTML
+
+
+_CSS = """
+body { font: 14px/1.45 system-ui, sans-serif; margin: 1.5em auto; max-width: 1150px; color: #222; padding: 0 1em; }
+h1 { font-size: 22px; margin-bottom: 0.2em; } h2 { font-size: 17px; margin-top: 1.6em; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; margin: 0.5em 0; } td, th { padding: 3px 10px; border-bottom: 1px solid #eee;
+text-align: left; vertical-align: top; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+.ok { background: #e3f4e1; color: #1b5e20; } .fail { background: #fde3e1; color: #b71c1c; }
+.badge { display: inline-block; padding: 2px 10px; border-radius: 3px; font-weight: 600; }
+.banner { padding: 8px 14px; border-radius: 4px; font-weight: 600; margin: 0.8em 0; }
+figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+figcaption { font-size: 13px; color: #555; } pre { white-space: pre-wrap; margin: 0; font-size: 12px; }
+"""
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if not math.isfinite(v):
+            return str(v)
+        if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e6):
+            return f"{v:.4g}"
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _details(d) -> str:
+    """A check's ``details`` as HTML: a list, a dict as a small table, text as text."""
+    esc = html.escape
+    if d is None or d == "" or d == [] or d == {}:
+        return ""
+    nested = lambda x: isinstance(x, (Mapping, list, tuple))
+    if isinstance(d, Mapping):
+        rows = "".join(f"<tr><td>{esc(str(k))}</td><td>{_details(v) if nested(v) else esc(_fmt(v))}</td></tr>"
+                       for k, v in d.items())
+        return f"<table>{rows}</table>"
+    if isinstance(d, (list, tuple)):
+        items = list(d)
+        more = f"<li>… and {len(items) - 30} more</li>" if len(items) > 30 else ""
+        return "<ul>" + "".join(f"<li>{_details(x) if nested(x) else esc(_fmt(x))}</li>"
+                                for x in items[:30]) + more + "</ul>"
+    return f"<pre>{esc(_fmt(d))}</pre>"
+
+
+def _summary_rows(cell, trajectory, report: Mapping) -> list[tuple[str, str]]:
+    p = cell.pattern
+    passes = sorted({int(x) for x in np.asarray(trajectory.pass_index) if x >= 0})
+    rows = [
+        ("cell", cell.name),
+        ("cell file", str(getattr(cell, "path", "") or "")),
+        ("robot", f"{cell.robot.model}"),
+        ("pattern", f"{p.type}: R = {p.R * 1e3:g} mm, a = {p.a * 1e3:g} mm, pitch = {p.pitch * 1e3:g} mm, "
+                    f"{p.samples_per_loop} samples per loop"
+                    + (f", corner radius {p.corner_radius * 1e3:g} mm" if getattr(p, "corner_radius", None) else "")),
+        ("loop time", f"{cell.process.loop_time:g} s (du/dt = {1 / cell.process.loop_time:g} loops/s while polishing)"),
+        ("tool", f"radius {cell.tool.radius * 1e3:g} mm, length {cell.tool.length * 1e3:g} mm, "
+                 f"penetration {cell.tool.penetration * 1e3:g} mm, {cell.tool.spindle_rpm:g} rpm"),
+        ("passes", str(len(passes))),
+    ]
+    toolpath = report.get("toolpath")
+    poses = report.get("poses", toolpath.get("poses") if isinstance(toolpath, Mapping) else None)
+    if poses is not None:
+        rows.append(("poses", _fmt(poses)))
+    rows.append(("trajectory", f"{len(trajectory.t)} samples every {trajectory.sample_time * 1e3:g} ms, "
+                               f"{trajectory.duration:.2f} s"))
+    return rows
+
+
+def _find(d, key):
+    """The first value stored under ``key`` anywhere in a nested mapping/list (depth first)."""
+    if isinstance(d, Mapping):
+        if key in d and d[key] is not None:
+            return d[key]
+        for v in d.values():
+            r = _find(v, key)
+            if r is not None:
+                return r
+    elif isinstance(d, (list, tuple)):
+        for v in d:
+            r = _find(v, key)
+            if r is not None:
+                return r
+    return None
+
+
+def _headline(name: str, ok: bool, details) -> str:
+    """One line a process engineer reads first: the first failure, or the figure that matters."""
+    first = _find(details, "first")
+    if not ok and isinstance(first, Mapping) and first.get("message"):
+        return str(first["message"])
+    if not ok and name == "reach":
+        r = (_find(details, "unreachable") or [None])[0]
+        if isinstance(r, Mapping):
+            return (f"pass {r.get('pass')} waypoints {r.get('first')}-{r.get('last')}: {r.get('reason')} "
+                    f"(error up to {1e3 * float(r.get('max_position_error_m', 0)):.2f} mm)")
+    if name == "reach":
+        pe = _find(details, "max_position_error_m")
+        return f"max TCP error {1e3 * float(pe):.4f} mm" if pe is not None else ""
+    if name == "limits":
+        rate = _find(details, "rate") or {}
+        share = rate.get("time_share_off_rate") if isinstance(rate, Mapping) else None
+        m = _find(details, "max_ratio") or {}
+        v = (m.get("velocity") or {}) if isinstance(m, Mapping) else {}
+        a = (m.get("acceleration") or {}) if isinstance(m, Mapping) else {}
+        parts = []
+        if v:
+            parts.append(f"velocity up to {100 * max(v.values()):.1f} % of the limit")
+        if a:
+            parts.append(f"acceleration up to {100 * max(a.values()):.1f} %")
+        if share is not None:
+            parts.append(f"{100 * float(share):.2f} % of polishing time off the pattern rate")
+        return "; ".join(parts)
+    if name == "collision":
+        d, pair = _find(details, "min_distance_m"), _find(details, "min_distance_pair")
+        return f"min clearance {1e3 * float(d):.1f} mm ({pair})" if d is not None else ""
+    if name == "programs" and isinstance(details, Mapping):  # one line per program format
+        return "; ".join(str(v.get("summary", k)) + (" — its resampled samples fail: " + ", ".join(v["failures"])
+                                                     if v.get("failures") else "")
+                         for k, v in details.items() if isinstance(v, Mapping))
+    return ""
+
+
+def _checks_html(checks: Mapping) -> str:
+    esc = html.escape
+    if not checks:
+        return "<p>No checks were run.</p>"
+    rows = []
+    for name, c in checks.items():
+        ok = bool(c.get("ok")) if isinstance(c, Mapping) else bool(c)
+        cls, word = ("ok", "PASS") if ok else ("fail", "FAIL")
+        details = c.get("details") if isinstance(c, Mapping) else None
+        det = _details(details) if details is not None else ""
+        head = esc(_headline(str(name), ok, details))
+        rows.append(f'<tr class="{cls}"><td><span class="badge {cls}">{word}</span></td><td>{esc(str(name))}</td>'
+                    f"<td>{head}<details><summary>all figures</summary>{det}</details></td></tr>")
+    return "<table><tr><th>result</th><th>check</th><th>details</th></tr>" + "".join(rows) + "</table>"
+
+
+def _advice_html(report: Mapping) -> str:
+    advice = report.get("advice") or []
+    if not advice:
+        return ""
+    return "<h2>Advice</h2><ul>" + "".join(f"<li>{html.escape(str(a))}</li>" for a in advice) + "</ul>"
+
+
+def _metrics_html(metrics: Mapping) -> str:
+    esc = html.escape
+    rows = "".join(f'<tr><td>{esc(str(k))}</td><td class="num">{esc(_fmt(v))}</td></tr>' for k, v in metrics.items()
+                   if not isinstance(v, (Mapping, list, tuple)))
+    return f'<table id="metrics"><tr><th>metric</th><th>value</th></tr>{rows}</table>'
+
+
+def _unique_names(figures: list[Figure]) -> list[str]:
+    """The file name of each figure, ``<stem>_<k>.png`` when an earlier figure has its name."""
+    used, names = set(), []
+    for f in figures:
+        stem, suffix = os.path.splitext(f.name)
+        name, k = f.name, 1
+        while name in used:
+            name = f"{stem}_{k}{suffix}"
+            k += 1
+        used.add(name)
+        names.append(name)
+    return names
+
+
+def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics: Mapping,
+                 figures: Iterable[Figure] = (), standard: Iterable[Figure] | None = None) -> Path:
+    """Write ``out_dir/report.html`` and its PNG figures (see the module docstring).
+
+    Args:
+        out_dir: folder to write into (created if missing).
+        cell: the :class:`robotpolish.cell.spec.Cell`.
+        report: the plan report (``report.json`` content); ``report["checks"]`` maps check names
+            to ``{ok, details}``; ``report["ok"]`` the overall verdict (default: all checks ok);
+            ``report["poses"]`` (optional) the number of tool poses; ``report["advice"]`` lines.
+        trajectory: :class:`robotpolish.planning.trajectory.Trajectory`.
+        limits: mapping with ``lower``, ``upper`` [rad], ``velocity`` [rad/s], ``acceleration``
+            [rad/s^2] (one value per joint; a missing one is not drawn), to draw ``standard`` when
+            it is not given.
+        metrics: name -> number, shown as a table.
+        figures: further figures, embedded after the standard ones.
+        standard: the joint and rate figures (:func:`robotpolish.outputs.figures.joint_figures`), or None
+            to draw them here.
+
+    Returns:
+        the path of ``report.html``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    esc = html.escape
+    if standard is None:
+        standard = joint_figures(trajectory, limits, float(cell.process.loop_time))
+    figs = [*standard, *figures]
+    names = _unique_names(figs)
+    for f, name in zip(figs, names):
+        (out_dir / name).write_bytes(f.png)
+
+    checks = report.get("checks", {}) or {}
+    ok = bool(report.get("ok", all(bool(c.get("ok")) if isinstance(c, Mapping) else bool(c) for c in checks.values())))
+    banner = ('<div class="banner ok">All checks passed.</div>' if ok else
+              '<div class="banner fail">A check failed: robot programs are not exported unless forced.</div>')
+    if report.get("forced"):
+        banner += '<div class="banner fail">Programs were exported UNVERIFIED (--force).</div>'
+    summary = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
+                      for k, v in _summary_rows(cell, trajectory, report))
+    fig_html = "".join(f'<figure><img src="{esc(name)}" alt="{esc(f.title)}"><figcaption>{esc(f.title)}</figcaption>'
+                       "</figure>" for f, name in zip(figs, names))
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>robotpolish report — {esc(cell.name)}</title>
+<style>{_CSS}</style></head><body>
+<h1>robotpolish report — {esc(cell.name)}</h1>
+{banner}
+<h2>Cell</h2><table>{summary}</table>
+<h2>Checks</h2>{_checks_html(checks)}
+{_advice_html(report)}
+<h2>Metrics</h2>{_metrics_html(metrics)}
+<h2>Figures</h2>{fig_html}
+</body></html>
+"""
+    path = out_dir / "report.html"
+    tmp = out_dir / "report.html.part"
+    tmp.write_text(page, encoding="utf-8")
+    os.replace(tmp, path)
+    log.info("report: %s (%d figures)", path, len(figs))
+    return path

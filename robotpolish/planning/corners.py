@@ -1,0 +1,321 @@
+"""The corner rounding of the Spade and Triangular reversals: chosen, not picked from a list.
+
+Their reversals need unbounded acceleration at constant ``du/dt``. With ``pattern.corner_radius``
+unset, :func:`choose_corners` gives every corner of every pass its own blend half-width ``δ``
+[loops], the smallest at which that corner holds the rate (the robot's acceleration capability
+varies along a pass): from a solve with sharp corners, the shortest loop time each corner allows
+is read from the exact per-interval rate of the joint spline (:func:`corner_loop_times`); the
+acceleration of a parabolic blend scales as ``1/(δ T²)``, so that loop time scales as
+``1/sqrt(δ)``, which gives each corner's ``δ``; the passes whose corners changed are solved again
+and corrected the same way (the first correction also sharpens corners with room to spare) until
+every corner holds (a corner whose widening twice gives nothing back is left as it is). Corners that
+hold sharp get the blend of one sample (``1/samples_per_loop``), which the sampled joints make anyway.
+
+The blend is parabolic: constant acceleration along the tool axis, the shortest reversal (the
+least dwell at the stroke end) that a given peak acceleration allows; sized per corner to what
+the joints allow there. ``pattern.corner_radius: sharp`` (0) forces sharp corners: the timing
+then slows at the reversals where the robot cannot follow, and the mode says so; a radius in
+the cell applies to every corner.
+
+The rounding radius reported is the real ``v²/A = 4Rδ/(1 - 2δ)`` (:func:`~robotpolish.planning.patterns.corner_radius`).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from robotpolish.planning.patterns import corner_halfwidth, corner_quarters, corner_radius
+from robotpolish.planning.timing import max_uniform_rate, pass_spline
+
+log = logging.getLogger(__name__)
+
+#: the largest blend half-width [loops] (blends must not overlap)
+MAX_CORNER = 0.12
+#: each corner's blend aims at a loop time this share below the cell's (the rate holds with about
+#: this much to spare)
+CORNER_SLACK = 0.01
+#: the blend half-widths [loops] at which a few loops around the worst corner are solved to measure
+#: how a corner's loop time falls with its blend
+PROBE_WIDTHS = (0.005, 0.01, 0.02, 0.035, 0.05, 0.07, 0.09, 0.12)
+#: loops of the worst pass solved per probe [loops]
+PROBE_LOOPS = 6.0
+#: the quantile of the probed corners' ratios the curve follows
+PROBE_QUANTILE = 0.5
+
+
+@dataclass(frozen=True)
+class RateSummary:
+    """The exact largest uniform rate of a joint path's worst pass (no TOPP-RA).
+
+    Attributes:
+        min_feasible_loop_time_s: the shortest loop time every pass can hold [s].
+        holds: whether the cell's loop time is at least that.
+        pass_index, joint, u, kind: where the limit binds (pass, joint name, ``u`` [loops],
+            ``velocity`` or ``acceleration``).
+    """
+
+    min_feasible_loop_time_s: float
+    holds: bool
+    pass_index: int
+    joint: str
+    u: float
+    kind: str
+
+    def to_json(self) -> dict:
+        return {"min_feasible_loop_time_s": self.min_feasible_loop_time_s, "holds": self.holds,
+                "pass": self.pass_index, "joint": self.joint, "u": self.u, "kind": self.kind}
+
+
+@dataclass(frozen=True)
+class CornerRounding:
+    """The corner rounding a toolpath was built with, and why.
+
+    Attributes:
+        mode: how it was chosen (``automatic``, ``from the cell``, ``sharp (from the cell)...``,
+            ``none (...)``).
+        radius_m: the rounding radius ``v²/A = 4 R δ / (1 - 2δ)`` [m] (automatic: the largest
+            of the corners').
+        halfwidth_loops: the blend half-width ``δ`` [loops] (automatic: the largest).
+        rate: the uniform rate at this rounding (None for the trochoid).
+        sharp: the uniform rate with sharp corners (automatic mode only).
+        rounds: automatic mode: the passes solved in each round after the sharp solve and the
+            probes (the first guess, the corrections).
+        halfwidth_min_loops, radius_min_m: the smallest corner's blend half-width [loops] and
+            rounding radius [m] (automatic mode).
+        sharp_share: the share of corners that hold the rate sharp (automatic mode: they get
+            the blend of one sample, ``1/samples_per_loop``).
+    """
+
+    mode: str
+    radius_m: float
+    halfwidth_loops: float
+    rate: RateSummary | None = None
+    sharp: RateSummary | None = None
+    rounds: tuple = ()
+    halfwidth_min_loops: float | None = None
+    radius_min_m: float | None = None
+    sharp_share: float | None = None
+
+    @property
+    def sharp_loop_time_s(self) -> float | None:
+        """The loop time from which sharp corners hold [s] (None when not measured)."""
+        if self.sharp is not None:
+            return self.sharp.min_feasible_loop_time_s
+        if self.halfwidth_loops == 0 and self.rate is not None:
+            return self.rate.min_feasible_loop_time_s
+        return None
+
+    def metrics(self) -> dict:
+        """``corner_radius_mm``, ``corner_halfwidth_loops`` and, when measured, ``sharp_loop_time_s``."""
+        out = {"corner_radius_mm": self.radius_m * 1e3, "corner_halfwidth_loops": self.halfwidth_loops}
+        if self.halfwidth_min_loops is not None:
+            out["corner_radius_min_mm"] = self.radius_min_m * 1e3
+            out["corners_sharp_share"] = self.sharp_share
+        if self.sharp_loop_time_s is not None:
+            out["sharp_loop_time_s"] = self.sharp_loop_time_s
+        return out
+
+    def to_json(self) -> dict:
+        out = {"mode": self.mode, "radius_m": self.radius_m, "halfwidth_loops": self.halfwidth_loops}
+        for k in ("rate", "sharp"):
+            if getattr(self, k) is not None:
+                out[k] = getattr(self, k).to_json()
+        if self.sharp_loop_time_s is not None:
+            out["sharp_loop_time_s"] = self.sharp_loop_time_s
+        if self.halfwidth_min_loops is not None:
+            out.update(radius_min_m=self.radius_min_m, halfwidth_min_loops=self.halfwidth_min_loops,
+                       sharp_share=self.sharp_share, passes_solved_per_round=list(self.rounds))
+        return out
+
+
+def pass_rates(joint_path, limits) -> dict:
+    """Pass index -> :func:`~robotpolish.planning.timing.max_uniform_rate` of its joint spline."""
+    return {pj.index: max_uniform_rate(pass_spline(pj.u, pj.q), limits) for pj in joint_path.passes}
+
+
+def rate_summary(joint_path, limits, loop_time: float, rates: dict | None = None) -> RateSummary:
+    """Exact largest uniform rate of every pass of a joint path (``rates`` from :func:`pass_rates`
+    if already known); the worst pass's."""
+    rates = pass_rates(joint_path, limits) if rates is None else rates
+    i = max(rates, key=lambda k: rates[k].min_feasible_loop_time_s)  # the first of equals, in pass order
+    r = rates[i]
+    return RateSummary(float(r.min_feasible_loop_time_s), bool(r.allows(loop_time)), int(i),
+                       joint_path.joint_names[r.joint], float(r.u), r.kind)
+
+
+def corner_loop_times(u, rate, kind: str, loops: int, reach: float):
+    """Per corner of one pass: the shortest loop time its acceleration allows [s].
+
+    Args:
+        u: (n,) the pass's waypoint parameters [loops].
+        rate: :func:`~robotpolish.planning.timing.max_uniform_rate` of its joint spline.
+        reach: waypoint intervals farther than this from every corner [loops] belong to no corner.
+
+    Returns:
+        quarters (m,) (the corner at ``u = q/4``), t_corner (m,) [s] (0 where nothing binds by
+        acceleration near it).
+    """
+    quarters = corner_quarters(kind, loops)
+    uc = 0.5 * (u[1:] + u[:-1])
+    t = 1.0 / np.maximum(rate.interval_rate, 1e-300)
+    j = np.clip(np.rint(np.interp(uc, quarters / 4.0, np.arange(len(quarters)))), 0, len(quarters) - 1).astype(int)
+    near = np.abs(uc - quarters[j] / 4.0) <= reach
+    acc = rate.interval_acceleration & near
+    t_corner = np.zeros(len(quarters))
+    np.maximum.at(t_corner, j[acc], t[acc])
+    return quarters, t_corner
+
+
+def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
+    """The corner rounding of ``cell`` and the toolpath and joint path built with it.
+
+    Args:
+        solve: ``solve(corner, only=None, previous=None) -> (toolpath, joint_path)``: ``corner``
+            a half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.planning.patterns.tri`);
+            ``previous``: a ``(toolpath, joint_path)`` of the same passes to solve again from (every
+            pass, or those of ``only``; the others are taken from it).
+        limits: the :class:`~robotpolish.planning.timing.JointLimits` the rate must hold.
+        probe: ``probe(geometry, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
+            ``u0..u1`` [loops] of a pass geometry (the sharp one, given one blend half-width for
+            every corner), followed from the configuration of ``pass_joints`` (the sharp solve's) at ``u0``.
+        max_rounds: correction rounds of the per-corner search after the sharp solve.
+
+    Returns ``(toolpath, joint_path, CornerRounding)``.
+    """
+    R, T = cell.pattern.R, cell.process.loop_time
+
+    def rate_of(jp):
+        return rate_summary(jp, limits, T)
+
+    if cell.pattern.type == "trochoid":
+        tp, jp = solve(0.0)
+        return tp, jp, CornerRounding("none (the trochoid has no corners)", 0.0, 0.0)
+    if cell.pattern.corner_radius is not None:
+        d = corner_halfwidth(cell.pattern.corner_radius, R)
+        tp, jp = solve(d)
+        rate = rate_of(jp)
+        if d == 0:
+            mode = ("sharp (from the cell)" if rate.holds else
+                    f"sharp (from the cell): the robot cannot hold the rate at the reversals, the timing slows "
+                    f"there; sharp corners hold from a loop time of {rate.min_feasible_loop_time_s:.3f} s")
+            return tp, jp, CornerRounding(mode, 0.0, 0.0, rate, rate)
+        return tp, jp, CornerRounding("from the cell", corner_radius(R, d), d, rate)
+
+    tp, jp = solve(0.0)
+    kind, spl = cell.pattern.type, cell.pattern.samples_per_loop
+    reach = MAX_CORNER + 2.0 / spl
+    t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
+    geoms = {g.index: g for g in tp.geometries}
+    quarters = {i: corner_quarters(kind, g.loops) for i, g in geoms.items()}
+
+    def measure(jp_):
+        """The rate summary and, per pass, the corners' loop times [s], from one spline per pass."""
+        rates = pass_rates(jp_, limits)
+        times = {pj.index: corner_loop_times(pj.u, rates[pj.index], kind, geoms[pj.index].loops, reach)[1]
+                 for pj in jp_.passes}
+        return rate_summary(jp_, limits, T, rates), times
+
+    rate, t_sharp = measure(jp)
+    sharp = rate
+
+    def widths_of(d):  # per pass, per quarter loop, from the corners' half-widths
+        out = []
+        for i in sorted(geoms):
+            w = np.zeros(4 * geoms[i].loops + 1)
+            w[quarters[i]] = d[i] if i in d else 0.0
+            out.append(w)
+        return out
+
+    # a corner that holds sharp still gets the blend of one sample: the sampled joints round it that
+    # much anyway, and the toolpath between samples is then the curve they follow
+    # (not at the pass's first and last sample, where the approach and the retract meet it)
+    d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
+               for i, q in quarters.items()}
+
+    def result(tp, jp, d, rate, rounds):
+        at = np.concatenate([d[i] for i in sorted(d)])
+        d_max, d_min = float(at.max()), float(at.min())
+        mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
+        log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp "
+                 "one", corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
+        return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
+                                      corner_radius(R, d_min), float(np.mean(np.concatenate(
+                                          [t_sharp[i] <= T for i in sorted(t_sharp)]))))
+
+    if sharp.holds:  # every corner: the blend of one sample
+        d = {i: d_floor[i] for i in geoms}
+        tp, jp = solve(widths_of(d), previous=(tp, jp))
+        return result(tp, jp, d, rate_of(jp), [len(geoms)])
+    # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
+    # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
+    # of PROBE_WIDTHS; the median of its corners' ratios)
+    worst = sharp.pass_index
+    pj_w = next(p for p in jp.passes if p.index == worst)
+    g_w = geoms[worst]
+    u0 = float(np.clip(sharp.u - PROBE_LOOPS / 2, 0.0, max(0.0, g_w.loops - PROBE_LOOPS)))
+    u1 = min(float(g_w.loops), u0 + PROBE_LOOPS)
+    q_w = quarters[worst]
+    inside = (q_w / 4.0 > u0 + 0.5) & (q_w / 4.0 < u1 - 0.5)
+    t0 = t_sharp[worst][inside]
+    over = t0 > T
+    grid, ratio = [0.0], [1.0]
+    for w in PROBE_WIDTHS:
+        u, q = probe(replace(g_w, corner=w), pj_w, u0, u1)
+        r = max_uniform_rate(pass_spline(u, q), limits)
+        t_w = corner_loop_times(u, r, kind, g_w.loops, reach)[1][inside]
+        grid.append(w)
+        ratio.append(float(np.quantile(t_w[over] / t0[over], PROBE_QUANTILE)) if np.any(over) else 1.0)
+    grid, ratio = np.array(grid), np.minimum.accumulate(np.array(ratio))
+    lg, lr = np.log(np.maximum(grid, 1e-12)), np.log(ratio)
+
+    def width_for(r):
+        """The smallest half-width [loops] whose ratio on the curve is at most ``r`` (the cap if none);
+        log-log between the probes, linear from sharp to the first."""
+        r = np.asarray(r, dtype=float)
+        k = np.clip(np.searchsorted(-ratio, -r, side="left"), 1, len(grid) - 1)  # first grid ratio <= r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(ratio[k] < ratio[k - 1], (lr[k - 1] - np.log(r)) / (lr[k - 1] - lr[k]), 1.0)
+            lin = np.where(ratio[k] < ratio[k - 1], (ratio[k - 1] - r) / (ratio[k - 1] - ratio[k]), 1.0)
+        f = np.clip(f, 0.0, 1.0)
+        out = np.where(k == 1, grid[1] * np.clip(lin, 0.0, 1.0), np.exp(lg[k - 1] + f * (lg[k] - lg[k - 1])))
+        return np.where(r <= ratio[-1], MAX_CORNER, np.where(r >= 1.0, 0.0, out))
+
+    def ratio_at(w):
+        w = np.asarray(w, dtype=float)
+        k = np.clip(np.searchsorted(grid, w, side="right"), 1, len(grid) - 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.clip((np.log(np.maximum(w, 1e-12)) - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)
+        loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
+        return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
+
+    with np.errstate(divide="ignore"):
+        d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
+    tp, jp = solve(widths_of(d), previous=(tp, jp))
+    rate, t_now = measure(jp)
+    rounds = [len(geoms)]
+    t_prev = {}
+    stuck = {i: np.zeros(len(t), int) for i, t in t_sharp.items()}
+    for _ in range(max_rounds):
+        changed = set()
+        for i, t in t_now.items():
+            if i in t_prev:  # a corner whose last two widenings gave nothing back is left as it is
+                same = (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
+                stuck[i] = np.where(same, stuck[i] + 1, 0)
+            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & (stuck[i] < 2)
+            if np.any(fail):
+                # (a corrected corner aims lower still: one more solve should do)
+                want = width_for(ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
+                d[i] = np.where(fail, np.minimum(np.maximum(want, d[i] * 1.1), MAX_CORNER), d[i])
+                changed.add(i)
+        t_prev = t_now
+        log.debug("corner rounding: %d corners over the loop time (worst %.4f s)",
+                 sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
+        if not changed:
+            break
+        tp, jp = solve(widths_of(d), only=changed, previous=(tp, jp))
+        rate, t_now = measure(jp)
+        rounds.append(len(changed))
+    return result(tp, jp, d, rate, rounds)

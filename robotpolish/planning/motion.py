@@ -1,0 +1,406 @@
+"""The planning stages of a cell: toolpath -> IK -> timing, with the corner rounding chosen.
+
+:func:`plan_motion` runs the stages and returns a :class:`Motion`; it raises only for bad input.
+Whether the motion may be exported is for the checks to say (:mod:`robotpolish.pipeline`).
+
+Corner rounding (Spade and Triangular): chosen by :func:`robotpolish.planning.corners.choose_corners` (the
+smallest rounding that holds the rate, found continuously).
+
+Search before failing (:func:`screen_motion`, :func:`alternatives`): a motion is screened cheaply
+(coal clearance of every environment and self pair along each pass and each link move, and the
+abrasive's plunge into the part in the link moves next to a pass); where it fails,
+:func:`robotpolish.pipeline.plan` tries the alternatives in a bounded, reported order: the failing
+pass's next-best start candidates (other roll and branch), then higher approach/retract lifts
+(another link-move transit), and keeps the first that screens clean (else the motion as planned).
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from robotpolish.cell.spec import Cell
+from robotpolish.model.scene import CellModel, build_cell_model
+from robotpolish.planning.corners import CornerRounding, choose_corners
+from robotpolish.planning.ik import (
+    CellIK,
+    IKOptions,
+    JointPath,
+    PassEnds,
+    approach_configurations,
+    reach_report,
+    resolve_pass,
+    solve_pass,
+    solve_toolpath,
+)
+from robotpolish.planning.timing import JointLimits, TimedProgram, time_program
+from robotpolish.planning.toolpath import Toolpath, build_toolpath
+from robotpolish.planning.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+
+
+@dataclass(frozen=True)
+class Motion:
+    """What the planning stages produced for one cell.
+
+    Attributes:
+        cell, cell_model, toolpath, joint_path: the stage values.
+        ends: approach/retract configurations per pass.
+        program: the timed program; ``trajectory`` is ``program.trajectory``, what is exported.
+        reach: :func:`robotpolish.planning.ik.reach_report` of the joint path, plus ``approach_retract``
+            (the approach and retract poses the IK could not reach).
+        corner: the corner rounding chosen.
+        limits: the joint limits the program was timed against (scaled by the cell's ``limits``).
+        stage_seconds: wall time per stage [s].
+        ik_options: the IK options it was solved with (``start_ranks``: the alternatives asked).
+        search: the alternatives tried before this motion was kept, in order (dicts from
+            :func:`robotpolish.pipeline.plan`'s search: ``alternative``, ``ok``, ``min_clearance_mm``,
+            ``pair``, ``where``, ``max_plunge_mm``, ``seconds``, ``kept``); empty when the first
+            motion screened clean.
+        transits: the transit configurations above each pass's start and end ((n, dof) arrays
+            [rad]), or None without transits.
+        vias: link move name -> the via configurations it goes through (a way around an obstacle).
+    """
+
+    cell: Cell
+    cell_model: CellModel
+    toolpath: Toolpath
+    joint_path: JointPath
+    ends: tuple[PassEnds, ...]
+    program: TimedProgram
+    trajectory: Trajectory
+    reach: dict
+    corner: CornerRounding
+    limits: JointLimits
+    stage_seconds: dict = field(default_factory=dict)
+    ik_options: IKOptions | None = None
+    search: tuple = ()
+    transits: tuple | None = None
+    vias: dict = field(default_factory=dict)
+
+
+def _resolve_each(ik: CellIK, todo, dt: float, samples_per_loop: int) -> list:
+    """Each ``(k, pass, previous pass joints, q_previous)`` of ``todo`` solved again: from its previous
+    solution (:func:`~robotpolish.planning.ik.resolve_pass`), else followed with placo from ``q_previous``."""
+    return [resolve_pass(ik, p, old) or solve_pass(ik, p, dt=dt, samples_per_loop=samples_per_loop, q_previous=q)
+            for _, p, old, q in todo]
+
+
+def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=None, executor=None,
+                ik_options: IKOptions | None = None) -> Motion:
+    """Run toolpath -> IK -> timing for a cell.
+
+    Args:
+        cell_model: a prebuilt cell model to reuse (else built here).
+        progress: optional ``progress(stage, done, total)`` callback for long stages.
+        executor: where the IK may solve half of the passes meanwhile
+            (:mod:`robotpolish.runtime.executors`); None: everything here.
+        ik_options: :class:`~robotpolish.planning.ik.IKOptions` (e.g. ``start_ranks`` of the search).
+    """
+    secs = {}
+    t0 = time.perf_counter()
+    cm = cell_model or build_cell_model(cell)
+    secs["model"] = time.perf_counter() - t0
+    limits = JointLimits.from_robot(cm.robot, cell.limits.velocity_scale, cell.limits.acceleration_scale)
+    ik = CellIK(cm, ik_options)
+    loop_time = cell.process.loop_time
+    cb = (lambda d, n: progress("IK", d, n)) if progress else None
+
+    def solve(corner, only=None, previous=None):
+        t = time.perf_counter()
+        tp = build_toolpath(cell, corner=corner)
+        secs["toolpath"] = secs.get("toolpath", 0.0) + time.perf_counter() - t
+        t = time.perf_counter()
+        if previous is None:
+            jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
+        else:  # these passes (default: all) again, from their previous solution; the others as they were
+            passes = list(previous[1].passes)
+            todo = [(k, p, passes[k], passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes)
+                    if only is None or p.index in only]
+            dt = loop_time / tp.samples_per_loop
+            half = len(todo) // 2 if executor is not None and executor.workers > 1 and len(todo) > 1 else 0
+            call = executor.submit(_resolve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
+            done = _resolve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
+            for (k, _, _, _), pj in zip(todo[half:] + todo[:half], done):
+                passes[k] = pj
+            jp = replace(previous[1], passes=tuple(passes))
+        secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
+        return tp, jp
+
+    def probe(geometry, pj, u0, u1):
+        t = time.perf_counter()
+        spl = cell.pattern.samples_per_loop
+        i0, i1 = int(round(u0 * spl)), int(round(u1 * spl))
+        e = geometry.evaluate(np.arange(i0, i1 + 1) / spl)
+        x_ref = ik.tcp_poses(pj.q[i0][None])[1][0, :, 0]  # keep the spindle roll of pj
+        Q, _ = ik.follow(e["positions"], e["axes"], x_ref, pj.q[i0], loop_time / spl)
+        secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
+        return e["u"], Q
+
+    tp, jp, corner = choose_corners(cell, solve, limits, probe)
+
+    t = time.perf_counter()
+    ends = approach_configurations(cm, tp, jp, cell.process.approach, ik=ik)
+    high = None
+    if cell.process.clearance > 0:  # transit points above the approach points, same branch
+        high = approach_configurations(cm, tp, jp, cell.process.approach + cell.process.clearance, ik=ik)
+    secs["ik"] += time.perf_counter() - t
+    reach = reach_report(jp)
+    bad_ends = [{"pass": e.index, "which": w, "position_error_m": float(e.position_error[k]),
+                 "axis_error_deg": float(np.degrees(e.axis_error[k]))}
+                for e in ends + (high or ()) for k, w in enumerate(("approach", "retract"))
+                if e.position_error[k] > 1e-5 or e.axis_error[k] > np.radians(0.01)]
+    reach["approach_retract"] = bad_ends
+    if bad_ends:
+        reach["ok"] = False
+
+    t = time.perf_counter()
+    transits = None if high is None else (np.array([e.approach for e in high]), np.array([e.retract for e in high]))
+    program = _time(cell, cm, jp, ends, limits, transits, {})
+    secs["timing"] = time.perf_counter() - t
+    return Motion(cell, cm, tp, jp, tuple(ends), program, program.trajectory, reach, corner, limits, secs,
+                  ik.options, transits=transits)
+
+
+def _time(cell, cm, jp, ends, limits, transits, vias) -> TimedProgram:
+    return time_program(jp, np.array([e.approach for e in ends]), np.array([e.retract for e in ends]),
+                        cm.home, limits, cell.process.loop_time, cell.export.sample_time,
+                        clearance_start=None if transits is None else transits[0],
+                        clearance_end=None if transits is None else transits[1], vias=vias)
+
+
+def retime(motion: Motion, vias: dict) -> Motion:
+    """``motion`` timed again with its link moves through ``vias`` (name -> configurations), the
+    joint path and the passes unchanged."""
+    t = time.perf_counter()
+    program = _time(motion.cell, motion.cell_model, motion.joint_path, motion.ends, motion.limits, motion.transits,
+                    vias)
+    secs = {**motion.stage_seconds, "timing": motion.stage_seconds.get("timing", 0.0) + time.perf_counter() - t}
+    return replace(motion, program=program, trajectory=program.trajectory, vias=dict(vias), stage_seconds=secs)
+
+
+#: joints whose angle via points change (the shoulder lift and the elbow of a 6-axis arm), and by
+#: how much [rad], both ways, from the middle of the link move
+VIA_JOINTS = (1, 2)
+VIA_STEPS = (0.3, 0.6, 1.0)
+#: random via candidates about the move (one or two via points each), from a fixed seed
+VIA_RANDOM = 120
+VIA_SEED = 20261215
+#: configurations per straight half of a via candidate's path checked for collision
+VIA_SAMPLES = 40
+
+
+def _rest_states(motion: Motion, name: str):
+    """The configurations a rest-to-rest link move ``name`` (``A->B``, A and B among ``home``,
+    ``clearance i``, ``clearance i end``, ``approach i``, ``retract i``) starts and ends at, or None."""
+    def state(label: str):
+        m = re.fullmatch(r"(home|clearance|approach|retract)(?: (\d+))?( end)?", label.strip())
+        if m is None:
+            return None
+        kind, i, end = m.group(1), m.group(2), m.group(3)
+        if kind == "home":
+            return motion.cell_model.home
+        i = int(i)
+        if kind == "clearance":
+            return None if motion.transits is None else motion.transits[1 if end else 0][i]
+        e = motion.ends[i]
+        return e.approach if kind == "approach" else e.retract
+
+    parts = name.split("->")
+    if len(parts) != 2:
+        return None
+    a, b = state(parts[0]), state(parts[1])
+    return None if a is None or b is None else (np.asarray(a, float), np.asarray(b, float))
+
+
+def via_points(motion: Motion, name: str):
+    """Via configurations that take the rest-to-rest link move ``name`` around what it hits.
+    Candidates: one via point, the move's middle with the shoulder lift or the elbow moved; or two,
+    both ends moved by the same shoulder-lift and elbow offsets (the arm lifted away from the
+    part, the other joints turned up there, then down). Each is checked for collision along every
+    straight piece of its joint path (``VIA_SAMPLES`` configurations a piece, the real part); the
+    one clearest of everything wins. Returns ``(vias [(dof,) rad], clearance [m], candidates
+    tried)``, or ``(None, None, tried)`` when none is clear or the move is not rest-to-rest."""
+    cm = motion.cell_model
+    ends = _rest_states(motion, name)
+    if ends is None:
+        return None, None, 0
+    qa, qb = ends
+    lo, hi = cm.robot.lower, cm.robot.upper
+    s = np.linspace(0.0, 1.0, VIA_SAMPLES)[:, None]
+    candidates = []
+    for j in VIA_JOINTS:  # one via point: the middle of the move with one joint moved
+        for step in VIA_STEPS:
+            for sign in (1.0, -1.0):
+                v = 0.5 * (qa + qb)
+                v[j] += sign * step
+                candidates.append([v])
+    for d1 in (-1.0, -0.6, -0.3, 0.0, 0.3, 0.6, 1.0):  # two: lifted away from both ends, the rest turned there
+        for d2 in (-1.0, -0.6, -0.3, 0.0, 0.3, 0.6, 1.0):
+            if d1 == d2 == 0.0:
+                continue
+            d = np.zeros_like(qa)
+            d[VIA_JOINTS[0]], d[VIA_JOINTS[1]] = d1, d2
+            candidates.append([qa + d, qb + d])
+    rng = np.random.default_rng(VIA_SEED)  # then random ones about the move, the same every run
+    for _ in range(VIA_RANDOM):
+        f = rng.uniform(0.2, 0.8)
+        v = qa + f * (qb - qa) + rng.normal(0.0, 0.6, len(qa))
+        w = v + (qb - qa) * rng.uniform(0.1, 0.4) + rng.normal(0.0, 0.3, len(qa))
+        candidates.append([v] if rng.uniform() < 0.5 else [v, w])
+    best, tried = (None, -np.inf), 0
+    for vias in candidates:
+        if any(np.any(v < lo) or np.any(v > hi) for v in vias):
+            continue
+        tried += 1
+        nodes = [qa, *vias, qb]
+        path = np.concatenate([a + s * (b - a) for a, b in zip(nodes[:-1], nodes[1:])])
+        if cm.collides(path).any():
+            continue
+        c = float(np.min(cm.clearance(path)[0]))
+        if c > best[1]:
+            best = (vias, c)
+    return (best[0], best[1], tried) if best[0] is not None else (None, None, tried)
+
+
+# --------------------------------------------------------------------------- search before failing
+
+#: clearance at or below which the screen fails a motion [m] (coal distances; a margin over the
+#: checks' 0, which sample densely with motion bounds: the checks decide)
+SCREEN_CLEARANCE = 1e-3
+#: plunge of the abrasive beyond the nominal penetration in a link move that fails the screen [m]
+#: (half the checks' ``process_excess_m``)
+SCREEN_PLUNGE = 5e-4
+#: configurations screened per pass at most
+SCREEN_PASS_SAMPLES = 30
+#: exported samples screened per link move at most (evenly spread)
+SCREEN_LINK_SAMPLES = 40
+#: approach lifts tried as other transits, as multiples of the cell's approach distance
+TRANSIT_FACTORS = (2.0, 4.0)
+#: next-best start candidates tried for the failing pass
+START_RANKS = (1, 2)
+
+
+def _pass_of(name: str, n_passes: int) -> int:
+    """Pass a link segment belongs to: the last number in its name (home: the last pass)."""
+    nums = re.findall(r"\d+", name)
+    return int(nums[-1]) if nums else n_passes - 1
+
+
+def screen_motion(motion: Motion) -> dict:
+    """Cheap screen of a motion before the checks (coal distances on the cell model).
+
+    Clearance of every environment and self pair at up to ``SCREEN_PASS_SAMPLES`` waypoints of
+    each pass (mesh workpieces by their convex hull: a lower bound); collisions (the real part) at
+    ``SCREEN_LINK_SAMPLES`` exported samples of each link move, and the clearance of a move where
+    one is found; the abrasive's interference with the part beyond the
+    nominal penetration at the samples of the moves leaving and entering a pass where it touches.
+    Not a verdict (the checks sample densely with motion bounds); a motion that fails it fails
+    the checks.
+
+    Returns:
+        ``ok``, ``min_clearance_mm``, ``pair`` and ``where`` (segment) of the smallest clearance,
+        ``max_plunge_mm`` (beyond nominal) and ``plunge_where``, ``pass`` (the pass the first
+        problem belongs to, or None), ``problem`` (``clearance`` or ``plunge``) and
+        ``where_problem`` (its segment), ``seconds``.
+    """
+    t0 = time.perf_counter()
+    cm, jp, tr = motion.cell_model, motion.joint_path, motion.trajectory
+    best = (np.inf, -1, "")
+    bad_pass, kind, where = None, None, None
+    for pj in jp.passes:
+        step = max(1, len(pj.q) // SCREEN_PASS_SAMPLES)
+        rows = np.unique(np.r_[np.arange(0, len(pj.q), step), len(pj.q) - 1])
+        c, w = cm.clearance(pj.q[rows])
+        k = int(np.argmin(c))
+        if c[k] < best[0]:
+            best = (float(c[k]), int(w[k]), f"pass {pj.index}")
+        if c[k] <= SCREEN_CLEARANCE and bad_pass is None:
+            bad_pass, kind, where = pj.index, "clearance", f"pass {pj.index}"
+    nominal = motion.cell.tool.penetration
+    plunge, plunge_where = 0.0, ""
+    n = len(jp.passes)
+    for seg in motion.program.segments:
+        if seg.kind != "link":
+            continue
+        m = np.flatnonzero((tr.t >= seg.t0) & (tr.t <= seg.t1))
+        if not len(m):
+            continue
+        if len(m) > SCREEN_LINK_SAMPLES:
+            m = m[np.unique(np.linspace(0, len(m) - 1, SCREEN_LINK_SAMPLES).astype(int))]
+        Q = tr.q[m]
+        if cm.collides(Q).any():  # measured only where something collides (a boolean is ~5x cheaper)
+            c, w = cm.clearance(Q)
+            k = int(np.argmin(c))
+            if c[k] < best[0]:
+                best = (float(c[k]), int(w[k]), seg.name)
+            if bad_pass is None:
+                bad_pass, kind, where = _pass_of(seg.name, n), "clearance", seg.name
+                best = min(best, (min(float(c[k]), 0.0), int(w[k]), seg.name))
+        if "pass" not in seg.name:  # only the moves leaving or entering a pass start at the part
+            continue
+        touch = np.flatnonzero(cm.abrasive_distance(Q) <= 0.0)
+        for i in touch:
+            ex = cm.process_interference(Q[i]) - nominal
+            if ex > plunge:
+                plunge, plunge_where = float(ex), seg.name
+        if plunge > SCREEN_PLUNGE and bad_pass is None:
+            bad_pass, kind, where = _pass_of(seg.name, n), "plunge", seg.name
+    ok = best[0] > SCREEN_CLEARANCE and plunge <= SCREEN_PLUNGE
+    return {"ok": bool(ok), "min_clearance_mm": 1e3 * best[0] if np.isfinite(best[0]) else None,
+            "pair": cm.describe_pair(best[1]) if best[1] >= 0 else "", "where": best[2],
+            "max_plunge_mm": 1e3 * plunge, "plunge_where": plunge_where,
+            "pass": None if ok else bad_pass, "problem": None if ok else kind,
+            "where_problem": None if ok else where,
+            "seconds": time.perf_counter() - t0}
+
+
+def alternatives(motion: Motion, screen: dict):
+    """The alternatives to a motion that failed :func:`screen_motion`, in the order tried:
+    ``(label, cell, ik_options)``, or ``(label, None, None)`` for one skipped (the label says
+    why); bounded (``START_RANKS`` and ``TRANSIT_FACTORS``: 4 at most).
+
+    - the failing pass's next-best start candidates (other spindle roll / branch; the passes after
+      it follow from its end as usual), skipped when its start search previewed no other
+      candidate clear of every body by ``SCREEN_CLEARANCE``;
+    - higher approach / retract lifts (another transit: the link moves leave and reach the part
+      more steeply), with the best start choice; only when the problem is in a link move.
+
+    Where the first problem is the abrasive plunging in a link move, the transits come first.
+    """
+    cell = motion.cell
+    base = motion.ik_options or IKOptions()
+    k = screen.get("pass")
+    starts, transits = [], []
+    if k is not None:
+        pj = next((p for p in motion.joint_path.passes if p.index == k), None)
+        rows = [r for r in (pj.starts if pj is not None else ()) if r.get("how", "").startswith("search")]
+        ranks = list(START_RANKS)
+        if len(rows) > 1:
+            clear = [i for i, r in enumerate(rows) if not r["chosen"] and
+                     (r["clearance_mm"] is None or r["clearance_mm"] > 1e3 * SCREEN_CLEARANCE)]
+            ranks = clear[: len(START_RANKS)]
+            if not ranks:
+                best = max((r["clearance_mm"] for r in rows if r["clearance_mm"] is not None), default=None)
+                starts.append((f"pass {k}: other rolls/branches skipped: none of its {len(rows)} previewed start "
+                               f"candidates is clear (best {best:.1f} mm)" if best is not None else
+                               f"pass {k}: other rolls/branches skipped: no other start candidate", None, None))
+        for r in ranks:
+            rk = tuple((i, v) for i, v in base.start_ranks if i != k) + ((k, r),)
+            starts.append((f"pass {k}: start candidate {r + 1} (other roll/branch)", cell,
+                           replace(base, start_ranks=rk)))
+    in_link = not str(screen.get("where_problem", "")).startswith("pass ") or screen.get("problem") == "plunge"
+    for f in TRANSIT_FACTORS:
+        a = cell.process.approach * f
+        label = f"approach/retract lift {1e3 * a:.0f} mm (other transit)"
+        if in_link:
+            transits.append((label, replace(cell, process=replace(cell.process, approach=a)), base))
+    if not in_link:
+        transits.append(("other transits skipped: the problem is in the pass itself, not in a link move", None, None))
+    yield from (transits + starts if screen.get("problem") == "plunge" else starts + transits)
