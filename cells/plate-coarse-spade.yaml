@@ -2,7 +2,7 @@
 # bands along the carrier that the contact patch cannot smooth. The plan passes every check; its
 # advice says what to change (the Triangular pattern at a = 16 mm, 2R/a + 1/2 an integer), and
 # following it brings the removal along the carrier within the limit.
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: flat-plate-coarse-spade
 units: mm
 

@@ -1,5 +1,5 @@
 # The flat plate cell for the irb4600 (program language: rapid).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: flat-plate-irb4600
 units: mm
 

@@ -1,5 +1,5 @@
 # The flat plate cell for the kr16 (program language: krl).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: flat-plate-kr16
 units: mm
 

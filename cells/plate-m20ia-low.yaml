@@ -1,7 +1,7 @@
 # The flat plate cell for the m20ia, placed low and close (program language: fanuc): the forearm
 # points steeply down, the controller's J3 (from the horizontal) reaches about -117 deg, below the
 # -85 deg that converting the limit vectors through the J2/J3 coupling used to allow.
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: low-plate-m20ia
 units: mm
 

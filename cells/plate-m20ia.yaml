@@ -1,5 +1,5 @@
 # The flat plate cell for the m20ia (program language: fanuc).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: flat-plate-m20ia
 units: mm
 

@@ -2,7 +2,7 @@
 # 170-240 mm above the surface: it takes the place of the wrist on the branch the start search
 # used to choose (shoulder front, elbow up, wrist flipped); the wrist-not-flipped branch, with the
 # wrist beyond the part, is clear. Home is on that branch's side so the first move needs no detour.
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: plate-obstacle-branch
 units: mm
 

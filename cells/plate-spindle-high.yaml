@@ -2,7 +2,7 @@
 # joint moves from home to the first transit point and back swing the spindle body through the
 # part (-10 mm). The search before failing takes each of them through a via point (found by a small
 # sampling search in joint space, every piece a jerk-limited ruckig move, checked like the rest).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: plate-spindle-high
 units: mm
 

@@ -2,7 +2,7 @@
 # cell's 20 mm approach lift, the joint move leaving each pass at the pass's own speed dips the
 # abrasive ~2 mm into the plate; the planner's search before failing finds a higher lift (80 mm)
 # and keeps it (report: search).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: plate-spindle-yaw45
 units: mm
 

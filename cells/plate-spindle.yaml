@@ -2,7 +2,7 @@
 # spindle (holder 16 x 100 mm, spindle body 80 x 150 mm, the flange-to-spindle bracket). Only some
 # spindle rolls keep the bracket and the spindle body off the part and the fixture: the start of
 # each pass is chosen by clearance (issue 15). Turned copies: plate-spindle-yaw45.yaml, -yaw90.yaml.
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: plate-spindle
 units: mm
 

@@ -34,7 +34,7 @@ controller:
 collision:
   # Adjacent links only (joint parent/child); ee_link and tool0 ride on wrist_3 and are not checked
   # against it. ur5.srdf also disables forearm-wrist_2 and forearm-wrist_3, which do collide on a
-  # UR10 (shared/NOTES.md), so they stay checked.
+  # UR10 (measured on the real meshes), so they stay checked.
   disabled_pairs:
     - [base_link, shoulder_link]
     - [shoulder_link, upper_arm_link]

@@ -1,5 +1,5 @@
 # A flat plate on a fixture in front of a UR10: the simplest cell to start from.
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: failing-obstacle-across-the-arm
 units: mm
 

@@ -3,7 +3,7 @@
 # passes, so the holder and the 80 mm spindle body reach past 116 mm from the TCP on one side or
 # the other at every spindle roll: no collision-free program exists. Exit 1, with the
 # alternatives the search considered listed (report: search).
-# Lengths in mm, angles in degrees (see shared/cell-format.md).
+# Lengths in mm, angles in degrees (see docs/cell-format.md).
 name: failing-walls-both-sides
 units: mm
 
