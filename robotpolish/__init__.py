@@ -1,8 +1,8 @@
 """robotpolish: offline programming of robotic polishing cells.
 
 >>> import robotpolish as rp
->>> p = rp.plan("cells/knee.yaml")      # toolpath -> IK -> timing
->>> p.ok                                # reach, limits, rate and collision checks (run on first use)
+>>> p = rp.plan("cells/knee.yaml")      # toolpath -> IK -> timing -> checks -> analysis
+>>> p.ok                                # reach, limits, rate, collision and program checks passed
 >>> p.report["metrics"]["cycle_time_s"]
 >>> p.export("out/knee")                # what `robotpolish plan cells/knee.yaml -o out/knee` writes
 >>> rp.sweep("cells/plate.yaml", [("pattern.type", ["spade", "triangular"])], "out/sweep")
@@ -22,8 +22,9 @@ from robotpolish._version import __version__
 from robotpolish.cell.spec import Cell
 from robotpolish.checks import CheckResult, Verification
 from robotpolish.errors import CellError, CheckFailed, ExportError, RobotpolishError
-from robotpolish.pipeline import Comparison, Plan, compare, load_cell, plan
+from robotpolish.pipeline import Plan, load_cell, plan
 from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor
+from robotpolish.studies.compare import Comparison, compare
 from robotpolish.studies.place import place
 from robotpolish.studies.sweep import sweep
 

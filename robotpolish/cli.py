@@ -20,15 +20,16 @@ from pathlib import Path
 
 from robotpolish._version import __version__
 from robotpolish.cell.spec import PATTERN_TYPES
-from robotpolish.errors import CellError, RobotpolishError, Terminated
-from robotpolish.model.robots import list_robots, load_robot, robot_summary
-from robotpolish.outputs.exporters import EXPORTERS, ProgramInfo, export_toolpath
-from robotpolish.outputs.folder import STOP_REQUESTED, check_output, output_dir, toolpath_csv_text
-from robotpolish.pipeline import compare, load_cell, plan
-from robotpolish.planning.budget import WorkLimits, check_work
-from robotpolish.planning.toolpath import build_toolpath
+from robotpolish.errors import RobotpolishError, Terminated
+from robotpolish.model.robots import list_robots, robot_summary
+from robotpolish.outputs.folder import STOP_REQUESTED, check_output
+from robotpolish.outputs.write import write_toolpath
+from robotpolish.pipeline import load_cell, plan, plan_and_write
+from robotpolish.planning.budget import WorkLimits
 from robotpolish.runtime.executors import ForkingExecutor
 from robotpolish.runtime.progress import stage_progress
+from robotpolish.stages import toolpath_checked
+from robotpolish.studies.compare import compare
 from robotpolish.studies.place import parse_region, place
 from robotpolish.studies.sweep import parse_set, sweep
 
@@ -124,12 +125,13 @@ def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _limits(args) -> WorkLimits:
+    return replace(WorkLimits(), max_poses=args.max_poses, max_samples=args.max_samples)
+
+
 def _plan(args, bar):
-    """The cell of ``args`` planned, on forked processes (one per core)."""
-    if getattr(args, "output", None) is not None:
-        check_output(args.output)  # before the work, not after it
-    limits = replace(WorkLimits(), max_poses=args.max_poses, max_samples=args.max_samples)
-    return plan(_load(args), executor=ForkingExecutor(), progress=bar, work_limits=limits)
+    """The cell of ``args`` planned and checked, on forked processes (one per core)."""
+    return plan(_load(args), executor=ForkingExecutor(), progress=bar, work_limits=_limits(args))
 
 
 def _stage(bar, label):
@@ -140,33 +142,23 @@ def cmd_toolpath(args, command: str) -> int:
     check_output(args.output)
     cell = _load(args)
     t0 = time.perf_counter()
-    try:
-        limits = replace(WorkLimits(), max_poses=args.max_poses, max_samples=args.max_samples)
-        check_work(cell, load_robot(cell.robot.model, cell.path.parent if cell.path else None), limits)
-        toolpath = build_toolpath(cell)
-    except CellError as exc:
-        raise cell.locate(exc) from None
-    loops = sum(p.loops for p in toolpath.passes)
-    _say(f"toolpath: {len(toolpath.passes)} passes, {toolpath.n_poses} poses, {loops:.0f} loops "
-         f"({time.perf_counter() - t0:.2f} s)")
-    info = ProgramInfo.for_cell(cell, "", loops * cell.process.loop_time, None, command)  # nothing checked
-    with output_dir(args.output) as tmp:
-        (tmp / "toolpath.csv").write_text(toolpath_csv_text(toolpath))
-        for fmt in cell.export.formats:
-            if EXPORTERS[fmt].source == "toolpath":
-                for path in export_toolpath(fmt, toolpath, cell, info, tmp):
-                    _say(f"{fmt}: {path.name}")
+    toolpath = toolpath_checked(cell, _limits(args))
+    _say(f"toolpath: {len(toolpath.passes)} passes, {toolpath.n_poses} poses, "
+         f"{sum(p.loops for p in toolpath.passes):.0f} loops ({time.perf_counter() - t0:.2f} s)")
+    for fmt, path in write_toolpath(toolpath, cell, args.output, command):
+        _say(f"{fmt}: {path.name}")
     _say(f"wrote {args.output}")
     return 0
 
 
 def cmd_plan(args, command: str) -> int:
+    check_output(args.output)  # before the work, not after it
     bar = stage_progress()
-    p = _plan(args, bar)
-    p.export(args.output, force=args.force, command=command, progress=_stage(bar, "checks, analysis and outputs"))
+    p = plan_and_write(_load(args), args.output, executor=ForkingExecutor(), progress=bar, work_limits=_limits(args),
+                       force=args.force, command=command,
+                       output_progress=_stage(bar, "checks, analysis and outputs"))
     bar.close()
-    for line in p.summary():
-        print(line)
+    print(p.summary())
     if not p.ok:
         print(f"programs {'written UNVERIFIED (--force)' if args.force else 'not written: a check failed'}")
     print(f"wrote     {args.output}")
@@ -176,23 +168,19 @@ def cmd_plan(args, command: str) -> int:
 def cmd_check(args, command: str) -> int:
     bar = stage_progress()
     p = _plan(args, bar)
-    p.compute("verification", "analysis", progress=_stage(bar, "checks and analysis"))
     bar.close()
     problems = p.home_problems()
     for line in problems:
         print(f"home      {line}")
-    for line in p.summary():
-        print(line)
+    print(p.summary())
     return 0 if p.ok and not problems else 1
 
 
 def cmd_view(args, command: str) -> int:
     bar = stage_progress()
     p = _plan(args, bar)
-    p.compute("verification", "analysis", progress=_stage(bar, "checks and analysis"))
     bar.close()
-    for line in p.summary():
-        print(line)
+    print(p.summary())
     viewer = p.view()
     try:
         if args.seconds is not None:
@@ -213,12 +201,14 @@ def cmd_compare(args, command: str) -> int:
         check_output(args.output)
     base = _load(args)
     bar = stage_progress()
-    result = compare(base, executor=ForkingExecutor(), progress=bar, loop_times=args.loop_times,
-                     on_plan=lambda kind, p: (bar.close(), _say(f"compare: {kind} planned, checked and analysed")))
+
+    def planned(kind, p) -> None:
+        bar.close()
+        _say(f"compare: {kind} planned, checked and analysed")
+
+    result = compare(base, executor=ForkingExecutor(), progress=bar, loop_times=args.loop_times, on_plan=planned)
     print(f"cell {base.name}: {base.robot.model}, loop time {base.process.loop_time:g} s, same carrier and robot")
     print(result.table())
-    for row in result.rows:
-        print(f"checks    {row['name']}: {row['checks']}")
     if args.output:
         result.write(args.output)
         print(f"wrote     {args.output}")

@@ -133,6 +133,12 @@ def test_compare_over_loop_times_tabulates_the_tradeoff(tmp_path):
         fast, slow = by[f"{kind} 0.6 s"], by[f"{kind} 1 s"]
         assert fast["loop_time_s"] == 0.6 and slow["loop_time_s"] == 1.0
         assert slow["cycle_time_s"] > fast["cycle_time_s"]  # the same loops, slower
+    # each plan's checks in the table's last column, as its plan says
+    table = c.table().splitlines()
+    assert table[0].split()[-1] == "checks" and len(table) == 2 + len(c.rows)
+    for line, row in zip(table[2:], c.rows):
+        plan = c.plans[row["name"]]
+        assert line.endswith("  ok" if plan.ok else "  FAILED " + ", ".join(plan.failures)), line
     names = {p.name for p in c.write(tmp_path / "cmp")}
     assert {"compare.txt", "compare.json", "compare.png", "compare-tradeoff.png"} <= names
     assert "spade 1 s" in (tmp_path / "cmp" / "compare.txt").read_text()

@@ -172,7 +172,7 @@ def test_an_unexpected_exception_is_one_line_and_a_log(tmp_path, capsys, monkeyp
     def broken(*a, **k):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(cli, "plan", broken)
+    monkeypatch.setattr(cli, "plan_and_write", broken)
     status, err, _ = _plan([CELLS / "plate.yaml", "-o", tmp_path / "out"], capsys)
     assert status == 3 and len(err) == 1 and "internal error (ZeroDivisionError: a bug)" in err[0]
     log = Path(err[0].rsplit(" ", 1)[-1])

@@ -265,12 +265,12 @@ def test_a_program_that_cannot_hold_a_pass_fails_its_check_and_the_rest_is_writt
     program that cannot hold a pass is a failed program check, with its reason; the plan's
     report, view and CSVs are written, the programs not."""
     cell = load_cell(CELLS / "plate-irb4600.yaml", {"process.loop_time": 1.6})  # the cap is ~1.11 s
-    p = Plan(plan_motion(cell))
+    p = Plan.from_motion(plan_motion(cell))
     pc = p.programs["rapid"]
     assert pc.prediction is None and "needs more than 5000 steps" in pc.error
     assert not p.ok and "program.rapid" in p.failures
     assert any("program rapid: rapid: cannot be written: rapid: pass 0 needs more than 5000 steps" in line
-               for line in p.summary())
+               for line in p.summary().splitlines())
     names = {w.name for w in p.export(tmp_path / "out")}
     assert {"report.json", "report.html", "view.html", "joints.csv", "toolpath.csv"} <= names
     assert not any(n.startswith("program.") for n in names)

@@ -62,7 +62,8 @@ from robotpolish.model.scene import build_cell_model
 from robotpolish.model.surfaces import make_surface
 from robotpolish.outputs.figures import placement_figure
 from robotpolish.outputs.folder import check_output, output_dir
-from robotpolish.pipeline import check_pass_fits, load_cell
+from robotpolish.outputs.programs import check_pass_fits
+from robotpolish.pipeline import load_cell
 from robotpolish.planning.budget import check_work
 from robotpolish.planning.ik import reach_report, solve_toolpath
 from robotpolish.planning.motion import plan_motion, screen_motion

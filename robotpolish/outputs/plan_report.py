@@ -1,0 +1,178 @@
+"""What a plan says: ``report.json``'s content (JSON is made here and only here), the console's
+summary lines, and the points the views mark."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Protocol
+
+import numpy as np
+
+from robotpolish.analysis import Advice, Analysis
+from robotpolish.checks import Verification
+from robotpolish.outputs.programs import ProgramCheck
+from robotpolish.planning.motion import Motion
+
+
+class PlanResult(Protocol):
+    """What the outputs read of a plan (:class:`robotpolish.pipeline.Plan`)."""
+
+    @property
+    def motion(self) -> Motion: ...
+
+    @property
+    def verification(self) -> Verification: ...
+
+    @property
+    def analysis(self) -> Analysis: ...
+
+    @property
+    def programs(self) -> Mapping[str, ProgramCheck]: ...
+
+    @property
+    def stage_seconds(self) -> Mapping[str, float]: ...
+
+    @property
+    def ok(self) -> bool: ...
+
+    @property
+    def failures(self) -> list[str]: ...
+
+    @property
+    def report(self) -> dict[str, Any]: ...
+
+    def advise(self) -> list[Advice]: ...
+
+
+def jsonable(x):
+    if hasattr(x, "to_json"):
+        return jsonable(x.to_json())
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+
+def report_json(plan: PlanResult) -> dict:
+    """``report.json``'s content (JSON types only): ``ok``, ``checks``, ``metrics``, ``advice``, the
+    corner rounding, IK and timing figures, stage times."""
+    m, v = plan.motion, plan.verification
+    st = m.joint_path.stats()
+    checks = {k: dict(c) for k, c in v.checks.items()}
+    reach_ik = {k: x for k, x in m.reach.items() if k != "ok"}
+    checks["reach"] = {"ok": bool(checks["reach"]["ok"] and m.reach["ok"]),
+                       "details": {"ik": reach_ik, "trajectory": checks["reach"]["details"]}}
+    if plan.programs:  # the controllers' predicted paths and the samples the programs hold
+        checks["programs"] = {"ok": all(c.ok for c in plan.programs.values()),
+                              "details": {f: c.to_json() for f, c in plan.programs.items()}}
+    metrics = {**v.metrics, **m.program.metrics, **plan.analysis.metrics, **m.corner.metrics()}
+    metrics.setdefault("max_position_error_m", st["max_position_error_m"])
+    metrics.setdefault("max_axis_error_rad", st["max_axis_error_rad"])
+    tp = m.toolpath
+    timing = {"passes": [{"pass": p.index, "at_rate": bool(p.at_rate),
+                          "toppra_windows": [list(w) for w in p.toppra_windows],
+                          "slowed": [s.__dict__ for s in p.slowed]} for p in m.program.passes],
+              "warnings": [w.message for w in m.program.warnings]}
+    return jsonable({
+        "ok": plan.ok,
+        "cell": {"name": m.cell.name, "file": str(m.cell.path) if m.cell.path else None,
+                 "robot": m.cell_model.robot.name, "pattern": m.cell.pattern.type,
+                 "loop_time_s": m.cell.process.loop_time, "passes": len(tp.passes), "poses": tp.n_poses,
+                 "loops": sum(p.loops for p in tp.passes)},
+        "checks": checks,
+        "metrics": metrics,
+        "advice": [a.text for a in plan.advise()],
+        "corner_rounding": m.corner,
+        "search": list(m.search),
+        "programs": plan.programs,
+        "ik": st,
+        "timing": timing,
+        "stage_seconds": dict(plan.stage_seconds),
+    })
+
+
+
+def summary_lines(plan: PlanResult) -> list[str]:
+    """The lines ``robotpolish plan`` prints: cell, toolpath, IK, timing, limits, checks, advice."""
+    m, r = plan.motion, plan.report
+    met, c, cell, tp, corner = r["metrics"], r["checks"], m.cell, m.toolpath, m.corner
+    pat = cell.pattern
+
+    def f(key, fmt, scale=1.0, d=met):  # a figure, or n/a where the plan has none (e.g. nothing reached)
+        v = d.get(key)
+        return "n/a" if v is None else format(v * scale, fmt)
+
+    lines = [
+        f"cell      {cell.name} ({cell.path.name if cell.path else ''}): {m.cell_model.robot.name}, "
+        f"{pat.type} R {pat.R * 1e3:g} mm, a {pat.a * 1e3:g} mm, pitch {pat.pitch * 1e3:g} mm",
+        f"toolpath  {len(tp.passes)} passes, {sum(p.loops for p in tp.passes):.0f} loops, {tp.n_poses} poses; "
+        "corner rounding " + (f"{corner.radius_min_m * 1e3:.2f}–{corner.radius_m * 1e3:.2f} mm per corner"
+                              if corner.radius_min_m is not None and corner.radius_min_m < corner.radius_m
+                              else f"{corner.radius_m * 1e3:.2f} mm") + f" ({corner.mode})"
+        + (f"; sharp corners would need a loop time of {corner.sharp.min_feasible_loop_time_s:.3f} s"
+           if corner.sharp else ""),
+        f"IK        waypoints within {f('max_position_error_m', '.2g', 1e3, d=r['ik'])} mm, "
+        f"{f('max_axis_error_rad', '.2g', 180 / np.pi, d=r['ik'])} deg; exported samples within "
+        f"{f('max_position_error_m', '.4f', 1e3)} mm, {f('max_axis_error_rad', '.4f', 180 / np.pi)} deg; "
+        f"{f('us_per_waypoint_total', '.0f', d=r['ik'])} us/pose",
+        f"timing    cycle {f('cycle_time_s', '.2f')} s, polishing {f('polishing_time_s', '.2f')} s at loop time "
+        f"{cell.process.loop_time:g} s; off the rate {f('time_share_off_rate', '.2f', 100)} % of polishing time "
+        f"(max error {f('time_proportionality_error', '.2f', 100)} %); min feasible loop time "
+        f"{f('min_feasible_loop_time_s', '.3f')} s",
+        f"limits    max velocity {f('max_joint_velocity_ratio', '.0f', 100)} %, "
+        f"acceleration {f('max_joint_acceleration_ratio', '.0f', 100)} % of the robot's",
+        f"clearance min {f('min_collision_distance_m', '.1f', 1e3)} mm",
+    ]
+    if met.get("wear_cv") is not None:
+        lines.append(f"analysis  wear CV {f('wear_cv', '.3f')}, coverage CV {f('coverage_cv', '.3f')}"
+                     + (f", removal CV {f('removal_cv', '.3f')}" if met.get("removal_cv") is not None else ""))
+    lines.append("checks    " + ", ".join(f"{k} {'ok' if v['ok'] else 'FAILED'}" for k, v in c.items())
+                 + ("" if c["limits"]["details"].get("rate", {}).get("ok", True) else "; rate FAILED"))
+    for u in m.reach.get("unreachable", [])[:5]:
+        lines.append(f"  reach: pass {u['pass']} waypoints {u['first']}-{u['last']}: {u['reason']} "
+                     f"(error up to {u['max_position_error_m'] * 1e3:.2f} mm)")
+    for e in m.reach.get("approach_retract", []):
+        lines.append(f"  reach: the {e['which']} pose of pass {e['pass']} is not reachable "
+                     f"({e['position_error_m'] * 1e3:.2f} mm)")
+    lines += [f"  {line}" for line in plan.verification.summary().splitlines() if line]
+    tried = [t for t in m.search if not t.get("kept")]
+    if tried:
+        lines.append("  search: tried " + "; ".join(
+            t["alternative"] if t.get("skipped") else
+            f"{t['alternative']} (clearance {t.get('min_clearance_mm', float('nan')):.1f} mm)" for t in tried[:4]))
+    for fmt, pc in plan.programs.items():
+        lines.append(f"  program {fmt}: {pc.line()}")
+    lines += [f"  timing: {w}" for w in r["timing"]["warnings"]]
+    lines += [f"  advice: {a}" for a in r.get("advice", [])]
+    return lines
+
+
+def markers(motion: Motion, verification: Verification | None) -> list[tuple[np.ndarray, str]]:
+    """Points to mark in the views: unreachable waypoint ranges and the first collision."""
+    out = []
+    cm = motion.cell_model
+    passes = {p.index: p for p in motion.toolpath.passes}
+    for r in motion.reach.get("unreachable", []):
+        p = passes[r["pass"]]
+        for i in sorted({r["first"], r["last"]}):
+            # for a part in hand the waypoints are in the moving part's frame: mark the fixed tool
+            where = cm.tool_world[:3, 3] if cm.in_hand else p.positions[i]
+            out.append((where, f"unreachable pass {r['pass']} waypoint {i}: {r['reason']}"))
+    if verification is not None and not verification["collision"].ok:
+        first = verification["collision"].details.get("first") or {}
+        t = first.get("time_s")
+        if t is not None:
+            traj = motion.trajectory
+            k = int(np.clip(np.searchsorted(traj.t, t), 0, len(traj) - 1))
+            tcp = cm.world_tcp_poses(traj.q[k][None])[0, :3, 3]
+            out.append((tcp, f"collision at t = {t:.3f} s: {first.get('pair', first.get('message', ''))}"))
+    return out

@@ -1,0 +1,170 @@
+"""The robot programs of a plan: which formats the robot's controller takes, whether the longest
+pass fits one program piece, the controller model's check of each program (:class:`ProgramCheck`),
+the advice it gives, and the program files themselves."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from robotpolish.analysis import Advice
+from robotpolish.cell.spec import Cell
+from robotpolish.checks import Tolerances, verify
+from robotpolish.errors import CellError, ExportError
+from robotpolish.outputs.exporters import (
+    EXPORTERS,
+    ProgramInfo,
+    coarse_step_advice,
+    export_program,
+    export_toolpath,
+    loop_time_cap,
+)
+from robotpolish.outputs.exporters._common import check_language, write_all
+from robotpolish.outputs.exporters.controller import ControllerPrediction
+from robotpolish.outputs.exporters.joint_csv import json_text
+from robotpolish.planning.motion import Motion
+
+
+def check_formats(cell: Cell, robot) -> None:
+    """Fail fast (exit 2) when a requested program format does not fit the robot's controller."""
+    for i, fmt in enumerate(cell.export.formats):
+        try:
+            check_language(fmt, EXPORTERS[fmt].language, robot)
+        except ExportError as exc:
+            raise CellError(str(exc), cell.path, f"export.formats[{i}]") from None
+
+
+def check_pass_fits(cell: Cell, robot, loops: int) -> None:
+    """Fail fast (exit 2) when the longest pass, ``loops`` loops at the cell's loop time, lasts
+    longer than one piece of a requested program format holds at the export sample time (a pass
+    is never split): naming the loop time, sample time and pass length that would fit."""
+    lt, st = cell.process.loop_time, cell.export.sample_time
+    cap = loop_time_cap(cell.export.formats, robot, st, loops)
+    if cap is None or lt <= cap[0] * (1 + 1e-9):
+        return
+    fmt = cap[1]
+    holds = EXPORTERS[fmt].longest_pass
+    assert holds is not None  # loop_time_cap names only formats with a longest pass
+    lasts = loops * lt
+    period = robot.controller.sample_time or st
+    wider = next((k * period for k in range(1, 100_001) if holds(robot, k * period) >= lasts), None)
+    raise CellError(
+        f"{fmt}: the longest pass ({loops} loops) lasts {lasts:.1f} s at {lt:g} s per loop; one {fmt} program "
+        f"piece holds {holds(robot, st):.1f} s at export.sample_time {st:g} s; a pass is never split. Use a loop time "
+        f"of at most {cap[0]:.3f} s, passes of at most {int(holds(robot, st) / lt)} loops"
+        + (f", or export.sample_time {wider:g} s or more"
+           if wider is not None else ""), cell.path, "process.loop_time", cell.lines.get("process.loop_time"))
+
+
+@dataclass(frozen=True)
+class ProgramCheck:
+    """What one robot program's controller is predicted to do, and the check of the samples it holds.
+
+    Attributes:
+        format: program format.
+        prediction: the controller model's predicted TCP deviation from the planned path
+            (:class:`~robotpolish.outputs.exporters.controller.ControllerPrediction`).
+        resampled: whether the program holds other samples than the trajectory (another clock).
+        failures: the checks the held samples fail (reach, limits, collision; empty: none),
+            run only where they differ from the trajectory's.
+        error: why the program cannot be written (e.g. a pass longer than one program piece
+            holds), with ``prediction`` None; None when it can.
+    """
+
+    format: str
+    prediction: ControllerPrediction | None
+    resampled: bool
+    failures: tuple[str, ...] = ()
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None and self.prediction is not None and bool(self.prediction.ok) and not self.failures
+
+    def line(self) -> str:
+        """The summary's line for this program."""
+        if self.error is not None or self.prediction is None:
+            return f"{self.format}: cannot be written: {self.error}"
+        return self.prediction.line() + (f"; its samples on the controller's clock fail: {', '.join(self.failures)}"
+                                         if self.failures else "")
+
+    def to_json(self) -> dict:
+        return {"ok": self.ok, "prediction": None if self.prediction is None else self.prediction.as_dict(),
+                "summary": self.line(), "resampled": self.resampled, "failures": list(self.failures),
+                "error": self.error}
+
+
+def program_checks(motion: Motion) -> dict[str, ProgramCheck]:
+    """:class:`ProgramCheck` of every robot program format of the cell that has a controller model."""
+    out = {}
+    robot, traj = motion.cell_model.robot, motion.trajectory
+    for fmt in motion.cell.export.formats:
+        e = EXPORTERS[fmt]
+        try:
+            pred = e.predict(traj, robot, motion.cell_model.tcp_poses, motion.cell.export.controller_tolerance) \
+                if e.source == "trajectory" else None
+        except ExportError as exc:  # e.g. a pass the timing slowed beyond what one program piece holds
+            out[fmt] = ProgramCheck(fmt, None, False, error=str(exc))
+            continue
+        if pred is None:
+            continue
+        sent = e.sent(traj, robot)
+        same = len(sent.t) == len(traj.t) and np.array_equal(sent.q, traj.q) and np.allclose(sent.t[:-1], traj.t[:-1])
+        failures = () if same else tuple(verify(motion.cell_model, sent, motion.toolpath, limits=motion.limits,
+                                                tolerances=Tolerances(coverage_slack_s=traj.sample_time)).failures)
+        out[fmt] = ProgramCheck(fmt, pred, not same, failures)
+    return out
+
+
+def program_info(motion: Motion, command: str, verified: bool | None) -> ProgramInfo:
+    """The header facts of the plan's programs (cell, robot, cycle time, checked or not, command)."""
+    return ProgramInfo.for_cell(motion.cell, motion.cell_model.robot.name, motion.program.metrics["cycle_time_s"],
+                                verified, command)
+
+
+def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, ok: bool, formats=None,
+                   force: bool = False, command: str = "") -> list[Path]:
+    """Write the programs of ``formats`` (default: the cell's ``export.formats``) into ``out``;
+    only when the plan is ``ok`` or ``force`` (then marked UNVERIFIED). Returns the paths."""
+    if not (ok or force):
+        return []
+    out = Path(out)
+    written: list[Path] = []
+    info = program_info(motion, command, ok)
+    cell, toolpath = motion.cell, motion.toolpath
+    for fmt in formats or cell.export.formats:
+        e = EXPORTERS[fmt]
+        if fmt in programs and programs[fmt].error is not None:
+            continue  # cannot be written, forced or not (the summary and report.json say why)
+        if e.source == "toolpath":
+            loops = sum(p.loops for p in toolpath.passes)
+            written += export_toolpath(fmt, toolpath, cell, replace(info, cycle_time=loops * cell.process.loop_time),
+                                       out)
+        elif fmt == "csv":  # joints.csv is written with the views, whatever the checks say
+            written += write_all({out / "trajectory.json": json_text(motion.trajectory, info)})
+        else:
+            written += export_program(fmt, motion.trajectory, motion.cell_model.robot, info, out)
+    return written
+
+
+def program_advice(motion: Motion, programs: dict[str, ProgramCheck]) -> list[Advice]:
+    """For a program whose controller would stray from the path because a long pass made it
+    coarsen its step: the pass length that keeps the step (no single cell key: the passes' length)."""
+    out = []
+    for fmt, pc in programs.items():
+        if pc.prediction is None:
+            continue
+        text = coarse_step_advice(fmt, pc.prediction, motion.cell_model.robot, motion.trajectory,
+                                  motion.cell.process.loop_time)
+        if text is not None:
+            out.append(Advice(text, f"programs.{fmt}.max_path_deviation_m"))
+    return out
+
+
+def formats_loop_time_cap(motion: Motion) -> tuple[float, str] | None:
+    """The longest loop time at which the longest pass still fits one piece of every program format."""
+    m = motion
+    return loop_time_cap(m.cell.export.formats, m.cell_model.robot, m.cell.export.sample_time,
+                         int(max((p.loops for p in m.toolpath.passes), default=0)))
