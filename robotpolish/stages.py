@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from robotpolish.analysis import Analysis, ToolMotion, analyse, ideal_contact_map, with_ideal
+from robotpolish.analysis import Analysis, ToolMotion, analyse, ideal_contact_map
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import Cell
 from robotpolish.checks import Verification, verify
@@ -43,8 +43,7 @@ def _analyse(motion: Motion, ideal) -> Analysis:
     paper's ideal motion's contact map ``ideal`` beside it."""
     traj = motion.trajectory
     tool = ToolMotion.from_poses(traj.t, motion.cell_model.tcp_poses(traj.q), traj.pass_index)
-    a = analyse(tool, motion.cell, geometries=motion.toolpath.geometries, label="timed", ideal=False)
-    return with_ideal(a, ideal)
+    return analyse(tool, motion.cell, geometries=motion.toolpath.geometries, label="timed", ideal=ideal)
 
 
 def _verify(motion: Motion) -> Verification:

@@ -155,8 +155,11 @@ def test_failing_cells_exit_1_and_write_no_program(tmp_path, capsys, name, check
     assert main(["plan", str(CELLS / "failing" / name), "-o", str(out)]) == 1
     printed = capsys.readouterr().out
     assert needle in printed
+    # the search says what it kept and why, not only what it tried
+    assert "search: kept as planned" in printed and "none screens clear" in printed
     report = json.loads((out / "report.json").read_text())
     assert report["ok"] is False and report["checks"][check]["ok"] is False
+    assert [r["alternative"] for r in report["search"] if r["kept"]] == ["as planned"]
     assert report["exported"] is False
     assert (out / "view.html").is_file() and (out / "report.html").is_file()
     assert not list(out.glob("program.*")) and not (out / "trajectory.json").exists()
@@ -190,3 +193,14 @@ def test_compare_ranks_wear_on_the_knee_from_timed_trajectories(tmp_path, capsys
     printed = capsys.readouterr().out
     assert "trochoid" in printed and "wear" in printed
     assert (out / "compare.png").stat().st_size > 10_000
+
+
+def test_limit_percentages_say_of_which_limits():
+    from dataclasses import replace
+
+    from robotpolish.outputs.plan_report import _limits_base
+
+    cell = load_cell(CELLS / "plate.yaml")
+    assert _limits_base(cell) == "the robot's limits"
+    scaled = replace(cell, limits=replace(cell.limits, velocity_scale=0.8))
+    assert _limits_base(scaled) == "the scaled limits (velocity x0.8, acceleration x1 of the robot's)"

@@ -129,7 +129,7 @@ def summary_lines(plan: PlanResult) -> list[str]:
         f"(max error {f('time_proportionality_error', '.2f', 100)} %); min feasible loop time "
         f"{f('min_feasible_loop_time_s', '.3f')} s",
         f"limits    max velocity {f('max_joint_velocity_ratio', '.0f', 100)} %, "
-        f"acceleration {f('max_joint_acceleration_ratio', '.0f', 100)} % of the robot's",
+        f"acceleration {f('max_joint_acceleration_ratio', '.0f', 100)} % of " + _limits_base(cell),
         f"clearance min {f('min_collision_distance_m', '.1f', 1e3)} mm",
     ]
     if met.get("wear_cv") is not None:
@@ -144,16 +144,36 @@ def summary_lines(plan: PlanResult) -> list[str]:
         lines.append(f"  reach: the {e['which']} pose of pass {e['pass']} is not reachable "
                      f"({e['position_error_m'] * 1e3:.2f} mm)")
     lines += [f"  {line}" for line in plan.verification.summary().splitlines() if line]
-    tried = [t for t in m.search if not t.get("kept")]
-    if tried:
-        lines.append("  search: tried " + "; ".join(
-            t["alternative"] if t.get("skipped") else
-            f"{t['alternative']} (clearance {t.get('min_clearance_mm', float('nan')):.1f} mm)" for t in tried[:4]))
+    lines += _search_lines(m.search)
     for fmt, pc in plan.programs.items():
         lines.append(f"  program {fmt}: {pc.line()}")
     lines += [f"  timing: {w}" for w in r["timing"]["warnings"]]
     lines += [f"  advice: {a}" for a in r.get("advice", [])]
     return lines
+
+
+def _limits_base(cell) -> str:
+    """What the limit percentages are of: the robot's limits, or the cell's scaled ones."""
+    lim = cell.limits
+    if lim.velocity_scale == 1.0 and lim.acceleration_scale == 1.0:
+        return "the robot's limits"
+    return (f"the scaled limits (velocity x{lim.velocity_scale:g}, acceleration x{lim.acceleration_scale:g} "
+            "of the robot's)")
+
+
+def _search_lines(search) -> list[str]:
+    """The search before failing in a line: what was tried, and what was kept and why."""
+    if not search:
+        return []
+    clear = lambda t: f" (clearance {t.get('min_clearance_mm', float('nan')):.1f} mm)" if not t.get("skipped") else ""
+    tried = [t for t in search if not t.get("kept")]
+    kept = next((t for t in search if t.get("kept")), None)
+    out = ["  search: tried " + "; ".join(t["alternative"] + clear(t) for t in tried[:4])] if tried else []
+    if kept is not None:
+        why = ("the first that screens clear" if kept.get("ok") else
+               "none screens clear: the motion as planned, whose checks say why")
+        out.append(f"  search: kept {kept['alternative']}{clear(kept)}: {why}")
+    return out
 
 
 def markers(motion: Motion, verification: Verification | None) -> list[tuple[np.ndarray, str]]:
