@@ -23,6 +23,8 @@ import ruckig
 from robotpolish.planning.ik import JointPath, PassJoints
 from robotpolish.planning.timing import (
     JointLimits,
+    Segment,
+    Station,
     TimeLaw,
     link_move,
     max_uniform_rate,
@@ -225,9 +227,9 @@ def test_junctions_are_continuous(ur10, shape):
     for left, right, seg in zip(pieces[:-1], pieces[1:], prog.segments[1:]):
         q0, v0, a0 = _state(left, left.duration)
         q1, v1, a1 = _state(right, 0.0)
-        assert np.abs(q1 - q0).max() < 1e-9, seg.name
-        assert np.abs(v1 - v0).max() < 1e-9, seg.name
-        assert np.abs(a1 - a0).max() < 1e-6, seg.name  # acceleration too (ruckig matches it)
+        assert np.abs(q1 - q0).max() < 1e-9, seg.label
+        assert np.abs(v1 - v0).max() < 1e-9, seg.label
+        assert np.abs(a1 - a0).max() < 1e-6, seg.label  # acceleration too (ruckig matches it)
         assert seg.t0 == pytest.approx(prog.segments[prog.segments.index(seg) - 1].t1)
     # the resampled trajectory starts and ends at home, at rest
     tr = prog.trajectory
@@ -368,3 +370,30 @@ def test_toppra_window_from_rest_to_rest(ur10):
     assert win.excess == pytest.approx(_law_excess(sp, win.grid, win.sd, LIMITS).max())
     assert win.excess <= 1 + 1e-3
     assert np.any(win.sd < 0.99 * rate)  # the reversals slow it down
+
+
+def test_segments_are_typed_and_labelled_as_the_reports_name_them(ur10):
+    jp, prog = _program(ur10, 1.5, n=2)
+    a0 = np.array([p.q[0] + APPROACH for p in jp.passes])
+    a1 = np.array([p.q[-1] + APPROACH for p in jp.passes])
+    _, home, _ = ur10
+    high = time_program(jp, a0, a1, home, LIMITS, 1.5, DT, clearance_start=a0 + 0.05, clearance_end=a1 + 0.05)
+    assert [s.label for s in prog.segments] == [
+        "home->approach 0", "approach 0->pass 0", "pass 0", "pass 0->retract 0",
+        "retract 0->approach 1", "approach 1->pass 1", "pass 1", "pass 1->retract 1", "retract 1->home"]
+    assert [s.label for s in high.segments] == [
+        "home->clearance 0", "clearance 0->approach 0", "approach 0->pass 0", "pass 0", "pass 0->retract 0",
+        "retract 0->clearance 0", "clearance 0 end->clearance 1", "clearance 1->approach 1", "approach 1->pass 1",
+        "pass 1", "pass 1->retract 1", "retract 1->clearance 1", "clearance 1 end->home"]
+    # the move up from the retract point reaches the transit point above the pass's end, not its start
+    up = high.segments[5].segment
+    assert (up.start, up.end) == (Station("retract", 0), Station("clearance_end", 0))
+    assert up.pass_index == 0 and not up.touches_pass
+    assert high.segments[2].segment.touches_pass and high.segments[6].segment.pass_index == 1
+    assert [s.index for s in prog.segments if s.kind == "pass"] == [0, 1]
+    assert Segment.link(Station("retract", 1), Station("home")).pass_index == 1
+    assert Segment.link(Station("home"), Station("home")).pass_index is None
+    # a via point keeps the move's segment (two pieces, one label)
+    via = time_program(jp, a0, a1, home, LIMITS, 1.5, DT, vias={"retract 0->approach 1": [0.5 * (a1[0] + a0[1])]})
+    labels = [s.label for s in via.segments]
+    assert labels.count("retract 0->approach 1") == 2 and len(labels) == len(prog.segments) + 1

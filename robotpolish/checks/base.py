@@ -175,7 +175,7 @@ def segment_of(program, t: float) -> str:
         return ""
     for s in program.segments:
         if s.t0 - 1e-12 <= t <= s.t1 + 1e-12:
-            return s.name
+            return s.label
     return ""
 
 

@@ -224,9 +224,10 @@ def _check_limits(cm, trajectory, toolpath, program, limits, tol: Tolerances) ->
         if np.any(pj > jmax * (1 + tol.limit_rtol)):
             i, j = np.unravel_index(np.argmax(pj / jmax), pj.shape)
             seg = [s for s in program.segments if s.kind == "link"][i]
-            violations.append({"time_s": seg.t0, "pass": -1, "segment": seg.name, "joint": names[j], "kind": "jerk",
+            violations.append({"time_s": seg.t0, "pass": -1, "segment": seg.label, "joint": names[j], "kind": "jerk",
                                "source": "ruckig", "value": float(pj[i, j]), "limit": float(jmax[j]), "count": 1,
-                               "message": f"{names[j]} jerk {pj[i, j]:.6g} rad/s^3 beyond {jmax[j]:.6g} in {seg.name}"})
+                               "message": f"{names[j]} jerk {pj[i, j]:.6g} rad/s^3 beyond {jmax[j]:.6g} "
+                                          f"in {seg.label}"})
         dense = {"checked": True, "rate_hz": float(points / sampled_s) if sampled_s > 0 else None,
                  "points": int(points), "exact_passes": int(exact),
                  "note": "passes at a constant rate within the limits: the exact extremes of their splines; "

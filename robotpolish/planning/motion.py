@@ -17,7 +17,6 @@ pass's next-best start candidates (other roll and branch), then higher approach/
 from __future__ import annotations
 
 import logging
-import re
 import time
 from dataclasses import dataclass, field, replace
 
@@ -39,7 +38,7 @@ from robotpolish.planning.ik import (
 )
 from robotpolish.planning.timing import JointLimits, TimedProgram, time_program
 from robotpolish.planning.toolpath import Toolpath, build_toolpath
-from robotpolish.planning.trajectory import Trajectory
+from robotpolish.planning.trajectory import Segment, Station, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +64,8 @@ class Motion:
             motion screened clean.
         transits: the transit configurations above each pass's start and end ((n, dof) arrays
             [rad]), or None without transits.
-        vias: link move name -> the via configurations it goes through (a way around an obstacle).
+        vias: link move label (:attr:`~robotpolish.planning.trajectory.Segment.label`) -> the via
+            configurations it goes through (a way around an obstacle).
     """
 
     cell: Cell
@@ -176,7 +176,7 @@ def _time(cell, cm, jp, ends, limits, transits, vias) -> TimedProgram:
 
 
 def retime(motion: Motion, vias: dict) -> Motion:
-    """``motion`` timed again with its link moves through ``vias`` (name -> configurations), the
+    """``motion`` timed again with its link moves through ``vias`` (label -> configurations), the
     joint path and the passes unchanged."""
     t = time.perf_counter()
     program = _time(motion.cell, motion.cell_model, motion.joint_path, motion.ends, motion.limits, motion.transits,
@@ -196,31 +196,34 @@ VIA_SEED = 20261215
 VIA_SAMPLES = 40
 
 
-def _rest_states(motion: Motion, name: str):
-    """The configurations a rest-to-rest link move ``name`` (``A->B``, A and B among ``home``,
-    ``clearance i``, ``clearance i end``, ``approach i``, ``retract i``) starts and ends at, or None."""
-    def state(label: str):
-        m = re.fullmatch(r"(home|clearance|approach|retract)(?: (\d+))?( end)?", label.strip())
-        if m is None:
-            return None
-        kind, i, end = m.group(1), m.group(2), m.group(3)
-        if kind == "home":
+def _rest_states(motion: Motion, segment: Segment):
+    """The configurations a rest-to-rest link move ``segment`` (between ``home``, ``clearance``,
+    ``clearance_end``, ``approach`` and ``retract`` stations) starts and ends at, or None."""
+    def state(st: Station):
+        if st.kind == "home":
             return motion.cell_model.home
-        i = int(i)
-        if kind == "clearance":
-            return None if motion.transits is None else motion.transits[1 if end else 0][i]
-        e = motion.ends[i]
-        return e.approach if kind == "approach" else e.retract
+        if st.index is None or st.kind not in ("clearance", "clearance_end", "approach", "retract"):
+            return None
+        if st.kind in ("clearance", "clearance_end"):
+            side = 1 if st.kind == "clearance_end" else 0
+            return None if motion.transits is None else motion.transits[side][st.index]
+        e = motion.ends[st.index]
+        return e.approach if st.kind == "approach" else e.retract
 
-    parts = name.split("->")
-    if len(parts) != 2:
+    if segment.kind != "link":
         return None
-    a, b = state(parts[0]), state(parts[1])
+    a, b = state(segment.start), state(segment.end)
     return None if a is None or b is None else (np.asarray(a, float), np.asarray(b, float))
 
 
-def via_points(motion: Motion, name: str):
-    """Via configurations that take the rest-to-rest link move ``name`` around what it hits.
+def segment_named(motion: Motion, label: str) -> Segment | None:
+    """The program segment whose :attr:`~robotpolish.planning.trajectory.Segment.label` is ``label``."""
+    return next((s.segment for s in motion.program.segments if s.label == label), None)
+
+
+def via_points(motion: Motion, segment: Segment | str):
+    """Via configurations that take the rest-to-rest link move ``segment`` (or the one of that
+    label) around what it hits.
     Candidates: one via point, the move's middle with the shoulder lift or the elbow moved; or two,
     both ends moved by the same shoulder-lift and elbow offsets (the arm lifted away from the
     part, the other joints turned up there, then down). Each is checked for collision along every
@@ -228,7 +231,8 @@ def via_points(motion: Motion, name: str):
     one clearest of everything wins. Returns ``(vias [(dof,) rad], clearance [m], candidates
     tried)``, or ``(None, None, tried)`` when none is clear or the move is not rest-to-rest."""
     cm = motion.cell_model
-    ends = _rest_states(motion, name)
+    seg = segment_named(motion, segment) if isinstance(segment, str) else segment
+    ends = None if seg is None else _rest_states(motion, seg)
     if ends is None:
         return None, None, 0
     qa, qb = ends
@@ -287,10 +291,11 @@ TRANSIT_FACTORS = (2.0, 4.0)
 START_RANKS = (1, 2)
 
 
-def _pass_of(name: str, n_passes: int) -> int:
-    """Pass a link segment belongs to: the last number in its name (home: the last pass)."""
-    nums = re.findall(r"\d+", name)
-    return int(nums[-1]) if nums else n_passes - 1
+def _pass_of(segment: Segment, n_passes: int) -> int:
+    """Pass a link segment belongs to (:attr:`~robotpolish.planning.trajectory.Segment.pass_index`;
+    home to home: the last pass)."""
+    i = segment.pass_index
+    return n_passes - 1 if i is None else i
 
 
 def screen_motion(motion: Motion) -> dict:
@@ -339,19 +344,19 @@ def screen_motion(motion: Motion) -> dict:
             c, w = cm.clearance(Q)
             k = int(np.argmin(c))
             if c[k] < best[0]:
-                best = (float(c[k]), int(w[k]), seg.name)
+                best = (float(c[k]), int(w[k]), seg.label)
             if bad_pass is None:
-                bad_pass, kind, where = _pass_of(seg.name, n), "clearance", seg.name
-                best = min(best, (min(float(c[k]), 0.0), int(w[k]), seg.name))
-        if "pass" not in seg.name:  # only the moves leaving or entering a pass start at the part
+                bad_pass, kind, where = _pass_of(seg.segment, n), "clearance", seg.label
+                best = min(best, (min(float(c[k]), 0.0), int(w[k]), seg.label))
+        if not seg.segment.touches_pass:  # only the moves leaving or entering a pass start at the part
             continue
         touch = np.flatnonzero(cm.abrasive_distance(Q) <= 0.0)
         for i in touch:
             ex = cm.process_interference(Q[i]) - nominal
             if ex > plunge:
-                plunge, plunge_where = float(ex), seg.name
+                plunge, plunge_where = float(ex), seg.label
         if plunge > SCREEN_PLUNGE and bad_pass is None:
-            bad_pass, kind, where = _pass_of(seg.name, n), "plunge", seg.name
+            bad_pass, kind, where = _pass_of(seg.segment, n), "plunge", seg.label
     ok = best[0] > SCREEN_CLEARANCE and plunge <= SCREEN_PLUNGE
     return {"ok": bool(ok), "min_clearance_mm": 1e3 * best[0] if np.isfinite(best[0]) else None,
             "pair": cm.describe_pair(best[1]) if best[1] >= 0 else "", "where": best[2],

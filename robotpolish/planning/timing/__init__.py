@@ -29,9 +29,10 @@ Units: joint angles [rad], ``u`` [loops], time [s], rates ``du/dt`` [loops/s].
 
 from robotpolish.planning.timing.links import LinkMove, link_move
 from robotpolish.planning.timing.passes import SlowedRange, TimedPass, TimingWarning, time_pass
-from robotpolish.planning.timing.program import Segment, TimedProgram, time_program
+from robotpolish.planning.timing.program import TimedProgram, TimedSegment, time_program
 from robotpolish.planning.timing.rate import OFF_RATE_TOLERANCE, JointLimits, UniformRate, max_uniform_rate, pass_spline
 from robotpolish.planning.timing.windows import TimeLaw
+from robotpolish.planning.trajectory import Segment, Station
 
 __all__ = [
     "OFF_RATE_TOLERANCE",
@@ -43,6 +44,8 @@ __all__ = [
     "TimedPass",
     "LinkMove",
     "Segment",
+    "Station",
+    "TimedSegment",
     "TimedProgram",
     "pass_spline",
     "max_uniform_rate",

@@ -22,25 +22,37 @@ from robotpolish.planning.ik import JointPath
 from robotpolish.planning.timing.links import LinkMove, link_move
 from robotpolish.planning.timing.passes import JointState, TimedPass, TimingWarning, time_pass
 from robotpolish.planning.timing.rate import JointLimits
-from robotpolish.planning.trajectory import Trajectory
+from robotpolish.planning.trajectory import Segment, Station, Trajectory
 
 
 @dataclass(frozen=True)
-class Segment:
+class TimedSegment:
     """One piece of the program on the common clock.
 
     Attributes:
-        kind: ``"link"`` or ``"pass"``.
-        index: pass index for a pass, -1 for a link move.
-        name: e.g. ``home->approach 0``, ``pass 0``, ``retract 0``.
+        segment: what it is (a pass, or a link move between two stations).
         t0, t1: start and end time [s].
     """
 
-    kind: str
-    index: int
-    name: str
+    segment: Segment
     t0: float
     t1: float
+
+    @property
+    def kind(self) -> str:
+        """``"link"`` or ``"pass"``."""
+        return self.segment.kind
+
+    @property
+    def index(self) -> int:
+        """The pass index for a pass, -1 for a link move."""
+        i = self.segment.start.index
+        return i if self.segment.kind == "pass" and i is not None else -1
+
+    @property
+    def label(self) -> str:
+        """e.g. ``home->approach 0``, ``pass 0``, ``pass 0->retract 0`` (:attr:`Segment.label`)."""
+        return self.segment.label
 
 
 @dataclass(frozen=True)
@@ -63,13 +75,13 @@ class TimedProgram:
     trajectory: Trajectory
     passes: tuple[TimedPass, ...]
     links: tuple[LinkMove, ...]
-    segments: tuple[Segment, ...]
+    segments: tuple[TimedSegment, ...]
     warnings: tuple[TimingWarning, ...]
     metrics: dict[str, float]
 
 
-#: A piece of the program in order: its segment name and the link move or pass.
-_Piece = tuple[str, LinkMove | TimedPass]
+#: A piece of the program in order: its segment and the link move or pass.
+_Piece = tuple[Segment, LinkMove | TimedPass]
 
 
 def _pieces(
@@ -87,34 +99,35 @@ def _pieces(
     lim = (limits.velocity, limits.acceleration, limits.jerk)
     out: list[_Piece] = []
 
-    def link(name: str, start: JointState, end: JointState) -> None:
-        for v in (vias or {}).get(name, ()):  # through via points, at rest at each (same segment name)
+    def link(start: Station, end: Station, a: JointState, b: JointState) -> None:
+        seg = Segment.link(start, end)
+        for v in (vias or {}).get(seg.label, ()):  # through via points, at rest at each (same segment)
             v = np.asarray(v, dtype=float)
-            out.append((name, link_move(start[0], start[1], v, zero, *lim, a0=start[2], a1=zero)))
-            start = (v, zero, zero)
-        out.append((name, link_move(start[0], start[1], end[0], end[1], *lim, a0=start[2], a1=end[2])))
+            out.append((seg, link_move(a[0], a[1], v, zero, *lim, a0=a[2], a1=zero)))
+            a = (v, zero, zero)
+        out.append((seg, link_move(a[0], a[1], b[0], b[1], *lim, a0=a[2], a1=b[2])))
 
     prev: JointState = (home, zero, zero)
-    prev_name = "home"
+    at = Station("home")
     for i, tp in enumerate(passes):
         pass_start, pass_end = tp.end_states()
         if C0 is not None:  # transit above the part, then straight down to the approach point
-            link(f"{prev_name}->clearance {i}", prev, (C0[i], zero, zero))
-            prev, prev_name = (C0[i], zero, zero), f"clearance {i}"
-        link(f"{prev_name}->approach {i}", prev, (A0[i], zero, zero))
-        link(f"approach {i}->pass {i}", (A0[i], zero, zero), pass_start)
-        out.append((f"pass {tp.index}", tp))
-        link(f"pass {i}->retract {i}", pass_end, (A1[i], zero, zero))
-        prev, prev_name = (A1[i], zero, zero), f"retract {i}"
+            link(at, Station("clearance", i), prev, (C0[i], zero, zero))
+            prev, at = (C0[i], zero, zero), Station("clearance", i)
+        link(at, Station("approach", i), prev, (A0[i], zero, zero))
+        link(Station("approach", i), Station("pass", i), (A0[i], zero, zero), pass_start)
+        out.append((Segment.polishing(tp.index), tp))
+        link(Station("pass", i), Station("retract", i), pass_end, (A1[i], zero, zero))
+        prev, at = (A1[i], zero, zero), Station("retract", i)
         if C1 is not None:
-            link(f"retract {i}->clearance {i}", prev, (C1[i], zero, zero))
-            prev, prev_name = (C1[i], zero, zero), f"clearance {i} end"
-    link(f"{prev_name}->home", prev, (home, zero, zero))
+            link(at, Station("clearance_end", i), prev, (C1[i], zero, zero))
+            prev, at = (C1[i], zero, zero), Station("clearance_end", i)
+    link(at, Station("home"), prev, (home, zero, zero))
     return out
 
 
 def _resample(
-    pieces: list[_Piece], segments: list[Segment], total: float, sample_time: float, dof: int,
+    pieces: list[_Piece], segments: list[TimedSegment], total: float, sample_time: float, dof: int,
     joint_names: tuple[str, ...],
 ) -> Trajectory:
     """The program every ``sample_time`` [s] (the last sample at ``total`` [s]), one vectorised
@@ -209,8 +222,9 @@ def time_program(
         sample_time: resampling period [s].
         entry, gridpoints_per_interval, window_margin, safety: see :func:`time_pass`.
         clearance_start, clearance_end: (n_passes, dof) transit configurations [rad], or None.
-        vias: link move name (e.g. ``home->clearance 0``) -> configurations [rad] the move goes
-            through, at rest at each (a way around an obstacle); the pieces keep the move's name.
+        vias: link move label (:attr:`Segment.label`, e.g. ``home->clearance 0``) ->
+            configurations [rad] the move goes through, at rest at each (a way around an
+            obstacle); the pieces keep the move's segment.
 
     Raises:
         CellError: non-positive ``loop_time`` or ``sample_time`` (keys ``process.loop_time``,
@@ -239,10 +253,10 @@ def time_program(
     C1 = None if clearance_end is None else np.asarray(clearance_end, dtype=float).reshape(-1, dof)
     pieces = _pieces(passes, A0, A1, home, limits, C0, C1, vias)
 
-    segments, t0 = [], 0.0
-    for name, piece in pieces:
-        kind, index = ("pass", piece.index) if isinstance(piece, TimedPass) else ("link", -1)
-        segments.append(Segment(kind, index, name, t0, t0 + piece.duration))
+    segments: list[TimedSegment] = []
+    t0 = 0.0
+    for seg, piece in pieces:
+        segments.append(TimedSegment(seg, t0, t0 + piece.duration))
         t0 += piece.duration
     total = t0
 
