@@ -18,6 +18,11 @@ from robotpolish.checks import (
     CHECKS,
     Check,
     CheckResult,
+    CollisionDetails,
+    LimitsDetails,
+    ProcessContact,
+    RateDetails,
+    ReachDetails,
     Tolerances,
     Verification,
     collision_configurations,
@@ -407,3 +412,30 @@ def test_exact_pass_extremes_bound_and_match_the_dense_program(plate):
                 assert np.all(exact >= sampled - 1e-12)
             np.testing.assert_allclose(exact, sampled, rtol=2e-4, atol=2e-3 * np.abs(exact).max())
     assert seen == len(r.program.passes)
+
+
+def test_check_details_are_typed_and_their_json_keeps_the_report_order(plate):
+    r, v = plate
+    reach, lim, col = (v[n].details for n in ("reach", "limits", "collision"))
+    assert isinstance(reach, ReachDetails) and isinstance(lim, LimitsDetails) and isinstance(col, CollisionDetails)
+    assert isinstance(lim.rate, RateDetails) and isinstance(col.process, ProcessContact)
+    assert col.process.max_interference_m == v.metrics["max_process_interference_m"] > 0
+    assert col.min_distance_m == v.metrics["min_collision_distance_m"] > 0
+    assert reach.max_position_error_m == v.metrics["max_position_error_m"] < 1e-5
+    assert lim.rate.time_share_off_rate == v.metrics["time_share_off_rate_samples"]
+    assert list(reach.to_json()) == [
+        "reference", "samples_checked", "failing_samples", "tolerance_position_m", "tolerance_normal_m",
+        "tolerance_axis_rad", "tangential_chord_fraction", "max_position_error_m", "max_normal_error_m",
+        "max_tangential_error_m", "max_axis_error_rad", "waypoints", "passes", "problems", "first"]
+    assert list(lim.to_json()) == [
+        "first", "violations", "max_ratio", "min_position_margin_rad", "min_position_margin_joint", "jumps", "jerk",
+        "controller_range", "dense", "interpolated_samples", "tolerance", "rate"]
+    assert list(col.to_json())[:3] == ["first", "collisions", "configurations_in_collision"]
+    assert list(col.to_json()["process"])[-1] == "excess_allowed_m"
+    # the rate leaves out what it does not have: no message when it holds, no program without one
+    assert list(lim.to_json()["rate"])[-3:] == ["first", "program", "slowed"] and lim.rate.message is None
+    bare = verify(r.cell_model, r.trajectory, r.toolpath, limits=r.limits)["limits"].details.to_json()["rate"]
+    assert list(bare)[-1] == "first" and "program" not in bare
+    # read as the JSON too (callers written against report.json)
+    assert col.get("first") is None and col["process"]["max_excess_m"] == col.process.max_excess_m
+    assert dict(lim) == lim.to_json() and len(reach) == 15

@@ -21,18 +21,20 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import cast
 
-from robotpolish.checks.base import CHECK_NAMES, Check, CheckResult, Tolerances, Verification
-from robotpolish.checks.collision import CollisionCheck
-from robotpolish.checks.limits import LimitsCheck
+from robotpolish.checks.base import CHECK_NAMES, Check, CheckResult, Details, Tolerances, Verification
+from robotpolish.checks.collision import CollisionCheck, CollisionDetails, ProcessContact
+from robotpolish.checks.limits import LimitsCheck, LimitsDetails, RateDetails
 from robotpolish.checks.motion import collision_configurations, interval_motion_bounds, lever_arms
-from robotpolish.checks.reach import ReachCheck
+from robotpolish.checks.reach import ReachCheck, ReachDetails
 
 log = logging.getLogger(__name__)
 
 __all__ = ["Tolerances", "CheckResult", "Check", "Verification", "CHECKS", "CHECK_NAMES", "verify",
            "lever_arms", "interval_motion_bounds", "collision_configurations",
-           "ReachCheck", "LimitsCheck", "CollisionCheck"]
+           "ReachCheck", "LimitsCheck", "CollisionCheck", "Details", "ReachDetails", "LimitsDetails",
+           "RateDetails", "CollisionDetails", "ProcessContact"]
 
 #: the three checks, in the order of :attr:`Verification.results`
 CHECKS: tuple[Check, ...] = (ReachCheck(), LimitsCheck(), CollisionCheck())
@@ -80,23 +82,24 @@ def verify(cell_model, trajectory, toolpath, *, limits, tolerances: Tolerances =
             cancel()  # the collision check's result is not needed any more
         raise
     col, secs["collision"] = call.result() if call is not None else _timed(collision_check, *args)
-    ld, cd, rd = lim.details, col.details, reach.details
+    ld, cd = cast(LimitsDetails, lim.details), cast(CollisionDetails, col.details)
+    rd = cast(ReachDetails, reach.details)
 
     def worst(kind):
-        v = ld["max_ratio"].get(kind, {})
+        v = ld.max_ratio.get(kind, {})
         return float(max(v.values())) if v else 0.0
 
     metrics = {
         "max_joint_velocity_ratio": worst("velocity"),
         "max_joint_acceleration_ratio": worst("acceleration"),
-        "min_collision_distance_m": cd["min_distance_m"],
-        "max_position_error_m": rd["max_position_error_m"],
-        "max_axis_error_rad": rd["max_axis_error_rad"],
-        "max_normal_error_m": rd["max_normal_error_m"],
-        "max_process_interference_m": cd["process"]["max_interference_m"],
-        "max_process_excess_m": cd["process"]["max_excess_m"],
-        "min_polishing_interference_m": cd["process"]["min_polishing_interference_m"],
-        "time_share_off_rate_samples": ld["rate"]["time_share_off_rate"],
+        "min_collision_distance_m": cd.min_distance_m,
+        "max_position_error_m": rd.max_position_error_m,
+        "max_axis_error_rad": rd.max_axis_error_rad,
+        "max_normal_error_m": rd.max_normal_error_m,
+        "max_process_interference_m": cd.process.max_interference_m,
+        "max_process_excess_m": cd.process.max_excess_m,
+        "min_polishing_interference_m": cd.process.min_polishing_interference_m,
+        "time_share_off_rate_samples": ld.rate.time_share_off_rate,
     }
     v = Verification((reach, lim, col), metrics, secs)
     log.info("verify: %s in %.2f s (reach %.2f, limits %.2f, collision %.2f)",

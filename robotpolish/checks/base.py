@@ -7,12 +7,13 @@ Units: SI throughout: [m], [rad], [s].
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Tolerances", "CheckResult", "Check", "Verification", "CHECK_NAMES"]
+__all__ = ["Tolerances", "Details", "CheckResult", "Check", "Verification", "CHECK_NAMES"]
 
 #: the checks of :func:`robotpolish.checks.verify`, in the order of their results
 CHECK_NAMES = ("reach", "limits", "collision")
@@ -62,6 +63,36 @@ class Tolerances:
     coverage_slack_s: float = 0.0
 
 
+#: field metadata of a :class:`Details` field left out of the JSON when it is None
+OPTIONAL = {"optional": True}
+
+
+def _json(value: Any) -> Any:
+    return value.to_json() if isinstance(value, Details) else value
+
+
+class Details(Mapping):
+    """The figures of a check, a frozen dataclass (a subclass says the fields, their units and
+    their order). :meth:`to_json` is ``report.json``'s ``checks.<name>.details``: every field in
+    order, a nested :class:`Details` as its JSON, a field with :data:`OPTIONAL` metadata left out
+    when None. It reads as that mapping too (``details["first"]``, ``details.get("rate")``), for
+    code written against the JSON; the typed fields are the better way. Subclasses are
+    ``@dataclass(frozen=True, eq=False)``: they compare as mappings, equal to their JSON."""
+
+    def to_json(self) -> dict:
+        return {f.name: _json(getattr(self, f.name)) for f in fields(self)  # type: ignore[arg-type]
+                if not (f.metadata.get("optional") and getattr(self, f.name) is None)}
+
+    def __getitem__(self, key: str) -> Any:
+        return self.to_json()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.to_json())
+
+    def __len__(self) -> int:
+        return len(self.to_json())
+
+
 @dataclass(frozen=True)
 class CheckResult:
     """The result of one check.
@@ -73,17 +104,20 @@ class CheckResult:
         first_failure: one line naming the first failure (time [s], pass, waypoint, pair or
             joint); for ``limits`` with the limits held but the rate not, the rate's line; None
             when nothing failed.
-        details: the figures, JSON-ready (``report.json``'s ``checks.<name>.details``).
+        details: the figures (:class:`~robotpolish.checks.reach.ReachDetails`,
+            :class:`~robotpolish.checks.limits.LimitsDetails`,
+            :class:`~robotpolish.checks.collision.CollisionDetails`); their ``to_json()`` is
+            ``report.json``'s ``checks.<name>.details``.
     """
 
     name: str
     ok: bool
     first_failure: str | None
-    details: dict
+    details: Details
 
     def to_json(self) -> dict:
-        """``{"ok": ok, "details": details}``, as in ``report.json``."""
-        return {"ok": self.ok, "details": self.details}
+        """``{"ok": ok, "details": details.to_json()}``, as in ``report.json``."""
+        return {"ok": self.ok, "details": self.details.to_json()}
 
 
 @runtime_checkable
@@ -96,7 +130,7 @@ class Check(Protocol):
                  program=None) -> CheckResult: ...
 
 
-def rate_line(rate: dict) -> str:
+def rate_line(rate: Mapping) -> str:
     """The one-line message of a rate that does not hold (``details["rate"]`` of the limits)."""
     f = rate["first"]
     return (f"rate: {100 * rate['time_share_off_rate']:.1f} % of the polishing time is off "
@@ -160,7 +194,7 @@ class Verification:
         return "\n".join(lines)
 
 
-def first_message(ok: bool, details: dict) -> str | None:
+def first_message(ok: bool, details: Mapping) -> str | None:
     """``first_failure`` of a check: the message of ``details["first"]`` unless ``ok``."""
     if ok:
         return None

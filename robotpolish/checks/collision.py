@@ -19,15 +19,16 @@ import heapq
 import math
 import time
 from bisect import bisect_left
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from robotpolish.checks.base import CheckResult, Tolerances, first_message, segment_of, where
+from robotpolish.checks.base import CheckResult, Details, Tolerances, first_message, segment_of, where
 from robotpolish.checks.motion import collision_inputs, pair_weights
 from robotpolish.model.scene import reset_gjk_guesses
 
-__all__ = ["CollisionCheck"]
+__all__ = ["CollisionCheck", "CollisionDetails", "ProcessContact"]
 
 #: a mesh workpiece's convex-hull distance at least this [m] stands for its mesh distance in the
 #: clearance pass (a lower bound, cheaper); closer, the mesh distance is computed
@@ -36,6 +37,75 @@ _HULL_TRUST_M = 4e-3
 #: a distance above this margin [m] is trusted to clear a pair without a collision query (coal's
 #: distance and collision queries may disagree on grazing contacts; 0.064 mm was seen)
 _DISTANCE_TRUST_M = 1e-4
+
+
+@dataclass(frozen=True, eq=False)
+class ProcessContact(Details):
+    """The abrasive's interference with the workpiece (``details.process`` of the collision check).
+
+    Attributes:
+        nominal_penetration_m: the tool's nominal penetration [m].
+        max_interference_m: largest interference found, polishing or link samples [m].
+        max_excess_m: how far that is beyond the nominal penetration (>= 0) [m].
+        at: where it is (``where`` of its sample), or None without any sample evaluated.
+        min_polishing_interference_m, max_polishing_interference_m: over the polishing
+            samples evaluated [m], or None without any.
+        polishing_samples_evaluated: at most ``Tolerances.process_samples_max``.
+        link_samples_near_part: link samples within the spacing of the workpiece.
+        max_link_interference_m: largest interference at those [m] (0 without any).
+        excess_allowed_m: ``Tolerances.process_excess_m`` [m], None: reported only.
+    """
+
+    nominal_penetration_m: float
+    max_interference_m: float
+    max_excess_m: float
+    at: dict | None
+    min_polishing_interference_m: float | None
+    max_polishing_interference_m: float | None
+    polishing_samples_evaluated: int
+    link_samples_near_part: int
+    max_link_interference_m: float
+    excess_allowed_m: float | None
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionDetails(Details):
+    """The figures of the collision check (``report.json``'s ``checks.collision.details``).
+
+    Attributes:
+        first: the first collision (its ``where``, ``pair``, ``pairs``, ``names``, ``q`` [rad],
+            ``message``), else the abrasive's plunge or a penetration the distances found; None.
+        collisions: per pair in collision: ``pair``, ``names``, ``kind``, ``first_time_s`` [s],
+            ``configurations`` (None: ``found_by`` distance).
+        configurations_in_collision: configurations with any pair in collision.
+        spacing_m: ``Tolerances.collision_spacing_m`` [m].
+        max_motion_between_checks_m: largest motion bound of any body between two checked
+            configurations [m].
+        configurations_checked: the configurations checked (the samples, subdivided).
+        min_distance_m: smallest clearance of an environment or self pair [m], or None.
+        min_distance_pair: that pair, or None.
+        near_misses: pairs closer than the spacing.
+        clearance: per pair, closest first: ``min_distance_m`` [m], ``at_time_s`` [s].
+        distance_evaluations: distance queries made.
+        process: :class:`ProcessContact`.
+        seconds: wall time of the ``collisions``, ``distances`` and ``process`` parts [s].
+        rule: how the configurations are spaced and the clearances advanced, in words.
+    """
+
+    first: dict | None
+    collisions: list
+    configurations_in_collision: int
+    spacing_m: float
+    max_motion_between_checks_m: float
+    configurations_checked: int
+    min_distance_m: float | None
+    min_distance_pair: str | None
+    near_misses: list
+    clearance: dict
+    distance_evaluations: int
+    process: ProcessContact
+    seconds: dict
+    rule: str
 
 
 def _advance(cm, Q, M, pairs, spacing: float):
@@ -236,24 +306,24 @@ def _check_collision(cm, trajectory, toolpath, program, tol: Tolerances) -> Chec
     all_depth = list(zip(sub, depth_pol)) + depth_link
     kmax, dmax = max(all_depth, key=lambda x: x[1]) if all_depth else (0, 0.0)
     excess = max(0.0, dmax - d0)
-    proc = {
-        "nominal_penetration_m": d0,
-        "max_interference_m": float(dmax),
-        "max_excess_m": float(excess),
-        "at": where(trajectory, int(kmax), toolpath, program) if all_depth else None,
-        "min_polishing_interference_m": float(depth_pol.min()) if len(depth_pol) else None,
-        "max_polishing_interference_m": float(depth_pol.max()) if len(depth_pol) else None,
-        "polishing_samples_evaluated": int(len(sub)),
-        "link_samples_near_part": int(len(depth_link)),
-        "max_link_interference_m": float(max((x[1] for x in depth_link), default=0.0)),
-        "excess_allowed_m": tol.process_excess_m,
-    }
+    proc = ProcessContact(
+        nominal_penetration_m=d0,
+        max_interference_m=float(dmax),
+        max_excess_m=float(excess),
+        at=where(trajectory, int(kmax), toolpath, program) if all_depth else None,
+        min_polishing_interference_m=float(depth_pol.min()) if len(depth_pol) else None,
+        max_polishing_interference_m=float(depth_pol.max()) if len(depth_pol) else None,
+        polishing_samples_evaluated=int(len(sub)),
+        link_samples_near_part=int(len(depth_link)),
+        max_link_interference_m=float(max((x[1] for x in depth_link), default=0.0)),
+        excess_allowed_m=tol.process_excess_m,
+    )
     proc_bad = tol.process_excess_m is not None and excess > tol.process_excess_m
-    if proc_bad and first is None:
+    if proc_bad and first is None and proc.at is not None:
         p0 = int(process[0])
-        first = {**proc["at"], "pair": cm.describe_pair(p0), "names": list(cm.pair_names[p0]),
+        first = {**proc.at, "pair": cm.describe_pair(p0), "names": list(cm.pair_names[p0]),
                  "message": f"the abrasive plunges {1e3 * dmax:.3f} mm into the workpiece ({1e3 * excess:.3f} mm "
-                            f"beyond the nominal {1e3 * d0:.3f} mm) at t = {proc['at']['time_s']:.3f} s"}
+                            f"beyond the nominal {1e3 * d0:.3f} mm) at t = {proc.at['time_s']:.3f} s"}
 
     # second line of defence: a penetration the distance pass saw but computeCollisions did not
     # (GJK on warm-started data was seen to miss a 15 mm cylinder-box penetration)
@@ -272,25 +342,25 @@ def _check_collision(cm, trajectory, toolpath, program, tol: Tolerances) -> Chec
     clearance = {cm.describe_pair(int(p)): {"min_distance_m": float(mind[p]), "at_time_s": float(argt[p])}
                  for p in checked[np.argsort(mind[checked])]}
     near = [k for k, v in clearance.items() if v["min_distance_m"] < tol.collision_spacing_m]
-    details = {
-        "first": first,
-        "collisions": list(per_pair.values()),
-        "configurations_in_collision": len(hits),
-        "spacing_m": tol.collision_spacing_m,
-        "max_motion_between_checks_m": step_bound,
-        "configurations_checked": int(len(Q)),
-        "min_distance_m": float(mind[jmin]) if jmin >= 0 else None,
-        "min_distance_pair": cm.describe_pair(jmin) if jmin >= 0 else None,
-        "near_misses": near,
-        "clearance": clearance,
-        "distance_evaluations": int(n_dist),
-        "process": proc,
-        "seconds": {"collisions": t_coll, "distances": t_dist, "process": t_proc},
-        "rule": "linear joint steps between exported samples, subdivided so that sum_j |dq_j| * R_jg <= spacing "
+    details = CollisionDetails(
+        first=first,
+        collisions=list(per_pair.values()),
+        configurations_in_collision=len(hits),
+        spacing_m=tol.collision_spacing_m,
+        max_motion_between_checks_m=step_bound,
+        configurations_checked=int(len(Q)),
+        min_distance_m=float(mind[jmin]) if jmin >= 0 else None,
+        min_distance_pair=cm.describe_pair(jmin) if jmin >= 0 else None,
+        near_misses=near,
+        clearance=clearance,
+        distance_evaluations=int(n_dist),
+        process=proc,
+        seconds={"collisions": t_coll, "distances": t_dist, "process": t_proc},
+        rule="linear joint steps between exported samples, subdivided so that sum_j |dq_j| * R_jg <= spacing "
                 "for every body g (R_jg: bound of body g's distance from joint j's axis); clearances by "
                 "conservative advancement (next distance after a motion bound of max(spacing, d): no contact can "
                 "occur before)",
-    }
+    )
     ok = bool(ok)
     return CheckResult("collision", ok, first_message(ok, details), details)
 

@@ -21,13 +21,14 @@ Units: SI throughout: [m], [rad], [s].
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from robotpolish.checks.base import CheckResult, Tolerances, first_message, unit, where
+from robotpolish.checks.base import CheckResult, Details, Tolerances, first_message, unit, where
 
-__all__ = ["ReachCheck", "REFERENCE_CONTINUOUS", "REFERENCE_SPLINE"]
+__all__ = ["ReachCheck", "ReachDetails", "REFERENCE_CONTINUOUS", "REFERENCE_SPLINE"]
 
 #: ``details["reference"]`` of the reach check: what the tool poses were compared with
 REFERENCE_CONTINUOUS = "continuous toolpath"
@@ -67,6 +68,47 @@ def _reference(toolpath):
             sp, sa, sn = CubicSpline(p.u, p.positions), CubicSpline(p.u, p.axes), CubicSpline(p.u, p.normals)
             out.append(lambda u, sp=sp, sa=sa, sn=sn: (sp(u), unit(sa(u)), unit(sn(u))))
     return out, (REFERENCE_CONTINUOUS if geoms is not None else REFERENCE_SPLINE)
+
+
+@dataclass(frozen=True, eq=False)
+class ReachDetails(Details):
+    """The figures of the reach check (``report.json``'s ``checks.reach.details``).
+
+    Attributes:
+        reference: what the tool poses were compared with (:data:`REFERENCE_CONTINUOUS` or
+            :data:`REFERENCE_SPLINE`).
+        samples_checked: polishing samples compared.
+        failing_samples: samples beyond a tolerance.
+        tolerance_position_m, tolerance_normal_m: [m]; tolerance_axis_rad: [rad].
+        tangential_chord_fraction: tangential tolerance, as a fraction of a pass's longest chord [-].
+        max_position_error_m, max_normal_error_m, max_tangential_error_m: over the samples [m].
+        max_axis_error_rad: over the samples [rad].
+        waypoints: at the IK waypoints through the program's pass splines (``checked``,
+            ``max_position_error_m`` [m], ``max_axis_error_rad`` [rad], ``first``); ``checked``
+            False without a program.
+        passes: per pass: ``pass``, ``samples``, ``tangential_tolerance_m`` [m] and its largest
+            errors.
+        problems: what else failed (``kind``: missing pass, pass coverage, unknown pass,
+            waypoint; ``message``), 20 at most.
+        first: the first failing sample (its ``where``, errors and ``message``), else the first
+            problem, or None.
+    """
+
+    reference: str
+    samples_checked: int
+    failing_samples: int
+    tolerance_position_m: float
+    tolerance_normal_m: float
+    tolerance_axis_rad: float
+    tangential_chord_fraction: float
+    max_position_error_m: float
+    max_normal_error_m: float
+    max_tangential_error_m: float
+    max_axis_error_rad: float
+    waypoints: dict
+    passes: list
+    problems: list
+    first: dict | None
 
 
 def _check_reach(cm, trajectory, toolpath, program, tol: Tolerances) -> CheckResult:
@@ -151,23 +193,23 @@ def _check_reach(cm, trajectory, toolpath, program, tol: Tolerances) -> CheckRes
     if first is None and problems:
         first = problems[0]
     ok = bool(not bad.any() and not problems)
-    details = {
-        "reference": ref_kind,
-        "samples_checked": int(len(pol)),
-        "failing_samples": int(bad.sum()),
-        "tolerance_position_m": tol.position_m,
-        "tolerance_normal_m": tol.position_m,
-        "tolerance_axis_rad": tol.axis_rad,
-        "tangential_chord_fraction": tol.tangential_chord_fraction,
-        "max_position_error_m": float(pe.max()) if len(pe) else 0.0,
-        "max_normal_error_m": float(ne.max()) if len(ne) else 0.0,
-        "max_tangential_error_m": float(te.max()) if len(te) else 0.0,
-        "max_axis_error_rad": float(ae.max()) if len(ae) else 0.0,
-        "waypoints": wp or {"checked": False},
-        "passes": per_pass,
-        "problems": problems[:20],
-        "first": first,
-    }
+    details = ReachDetails(
+        reference=ref_kind,
+        samples_checked=int(len(pol)),
+        failing_samples=int(bad.sum()),
+        tolerance_position_m=tol.position_m,
+        tolerance_normal_m=tol.position_m,
+        tolerance_axis_rad=tol.axis_rad,
+        tangential_chord_fraction=tol.tangential_chord_fraction,
+        max_position_error_m=float(pe.max()) if len(pe) else 0.0,
+        max_normal_error_m=float(ne.max()) if len(ne) else 0.0,
+        max_tangential_error_m=float(te.max()) if len(te) else 0.0,
+        max_axis_error_rad=float(ae.max()) if len(ae) else 0.0,
+        waypoints=wp or {"checked": False},
+        passes=per_pass,
+        problems=problems[:20],
+        first=first,
+    )
     return CheckResult("reach", ok, first_message(ok, details), details)
 
 
