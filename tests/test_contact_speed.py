@@ -26,6 +26,7 @@ import pytest
 from conftest import contact_cell, perturbed
 
 import robotpolish.analysis.contact as contact
+import robotpolish.analysis.stencil as stencil
 from robotpolish.analysis import (
     ContactModel,
     ToolMotion,
@@ -99,7 +100,7 @@ def test_row_kernel_equals_the_brute_force_accumulation(tmp_path, monkeypatch, p
         motion = perturbed(motion)
     rows = []
     kernel = contact._stencil_rows
-    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[3])) or kernel(*a, **k))
+    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[0].grp)) or kernel(*a, **k))
     cm = contact_map(motion, grid, cell.tool, model)
     assert sum(rows) == int(motion.polishing.sum())  # every sample through the row kernel
     assert cm.metrics["truncated_share"] == 0  # the stencil holds every footprint: the same nodes
@@ -144,7 +145,7 @@ def test_general_stencil_equals_the_brute_force_accumulation(tmp_path, monkeypat
     seen, rows = [], []
     general, kernel = contact._stencil_nodes, contact._stencil_rows
     monkeypatch.setattr(contact, "_stencil_nodes", lambda *a, **k: seen.append(len(a[1])) or general(*a, **k))
-    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[3])) or kernel(*a, **k))
+    monkeypatch.setattr(contact, "_stencil_rows", lambda *a, **k: rows.append(len(a[0].grp)) or kernel(*a, **k))
     cm = contact_map(motion, grid, cell.tool, model)
     assert sum(seen) == int(motion.polishing.sum()) and not rows  # every sample through the general stencil
     assert cm.metrics["truncated_share"] == 0
@@ -285,8 +286,8 @@ def test_pruned_general_stencil_on_concave_grids(monkeypatch, shape):
             for o, w in zip(outs, refs))
 
     assert same(contact._stencil_nodes)
-    bounds = contact._line_bounds
-    monkeypatch.setattr(contact, "_line_bounds", lambda *a: (bounds(*a)[0], np.where(
+    bounds = stencil._line_bounds
+    monkeypatch.setattr(stencil, "_line_bounds", lambda *a: (bounds(*a)[0], np.where(
         np.isfinite(bounds(*a)[1]), 0.0, np.inf)))
     assert not same(contact._stencil_nodes)
 

@@ -1,4 +1,4 @@
-"""Analysis: realized tool wear, surface covering and removal from tool poses over time (DESIGN §5).
+"""Analysis: realized tool wear, surface covering and removal from tool poses over time (docs/design.md §5).
 
 The paper proves its patterns on the ideal path with ``u`` proportional to time; what the part
 gets is the robot's timed motion. Everything here starts from a :class:`ToolMotion` (tool centre

@@ -25,242 +25,16 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from robotpolish.analysis.densities import MARGIN, cv, max_min
+from robotpolish.analysis.grid import SurfaceGrid, _row_lines, surface_grid
 from robotpolish.analysis.motion import ToolMotion
-from robotpolish.model.surfaces import Cylinder, Mesh, Plane, Sphere, make_surface
+from robotpolish.analysis.stencil import _FAR, _accumulate, _stencil_nodes
+from robotpolish.analysis.stencil_rows import Footprint, RowStencil, _stencil_rows
+
+__all__ = ["ContactModel", "ContactMap", "SurfaceGrid", "contact_map", "surface_grid"]
 
 log = logging.getLogger(__name__)
-
-_FAR = 1e6  # [m] the general stencil's coordinates of the nodes off the surface (no interference)
-
-# =============================================================================== surface grid
-
-
-@dataclass(frozen=True)
-class SurfaceGrid:
-    """A regular grid of surface points for the contact model, world frame.
-
-    The grid parameters are ``(a, b)`` [m]: ``a`` along the carrier direction, ``b`` across it
-    (along the tool axis), both with step ``spacing``. Plane, sphere and mesh: ``a, b`` are the part
-    frame's xy coordinates along ``d`` (carrier direction) and ``e = z x d``; cylinder: axial ``x``
-    and arc length ``r θ`` (which is ``a`` depends on the carrier direction).
-
-    Attributes:
-        a: (na,) [m]. b: (nb,) [m].
-        points: (na, nb, 3) surface points, world frame [m] (NaN where not valid).
-        normals: (na, nb, 3) outward unit normals, world frame.
-        area: (na, nb) surface area per node [m^2] (0 where not valid).
-        valid: (na, nb) bool, the node is on the surface.
-        ta, tb: (na, nb, 3) surface displacement per unit of ``a`` / ``b``, world frame [m/m].
-        spacing: grid step [m].
-        part: (4, 4) part frame in the world frame.
-    """
-
-    a: np.ndarray
-    b: np.ndarray
-    points: np.ndarray
-    normals: np.ndarray
-    area: np.ndarray
-    valid: np.ndarray
-    ta: np.ndarray
-    tb: np.ndarray
-    spacing: float
-    part: np.ndarray
-    lattice: _Lattice | None = None
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.area.shape
-
-    def nearest_nodes(self, points: np.ndarray) -> np.ndarray:
-        """Flat index (into ``(na, nb)``) of the valid node nearest to each of ``points`` (n, 3), world [m]:
-        a k-d tree of the valid nodes, or on a plane or a cylinder (where the squared distance to a node
-        is a sum of a term in its ``a`` offset and one in its ``b`` offset) the nearest node along each
-        axis, the same node, where that is valid and not within 1e-9 of a step of a tie."""
-        points = np.asarray(points, float)
-        out = np.full(len(points), -1, np.int64)
-        if self.lattice is not None and len(points):
-            fa, fb = self.lattice.fractional(points)
-            na, nb = self.shape
-            i, j = np.rint(fa), np.rint(fb)
-            ok = (i >= 0) & (i < na) & (j >= 0) & (j < nb) & (np.abs(np.abs(fa - i) - 0.5) > 1e-9) \
-                & (np.abs(np.abs(fb - j) - 0.5) > 1e-9)
-            ok &= np.isfinite(fa) & np.isfinite(fb)
-            flat = np.where(ok, np.clip(i, 0, na - 1) * nb + np.clip(j, 0, nb - 1), 0).astype(np.int64)
-            ok &= self.valid.ravel()[flat]
-            out[ok] = flat[ok]
-        rest = np.flatnonzero(out < 0)
-        if len(rest):
-            flat_valid = np.flatnonzero(self.valid.ravel())
-            tree = cKDTree(self.points.reshape(-1, 3)[flat_valid], leafsize=64)
-            out[rest] = flat_valid[tree.query(points[rest])[1]]
-        return out
-
-
-@dataclass(frozen=True)
-class _Lattice:
-    """Fractional grid indices of world points on a plane or cylinder grid (see
-    :meth:`SurfaceGrid.nearest_nodes`): ``kind`` ``plane`` (``d``: the carrier direction in the part's
-    xy) or ``cylinder`` (radius ``r``, ``along_x``: ``a`` is the axial x), part frame ``(Rw, tw)``,
-    first node ``(a0, b0)`` [m], step ``h`` [m]."""
-
-    kind: str
-    Rw: np.ndarray
-    tw: np.ndarray
-    a0: float
-    b0: float
-    h: float
-    d: np.ndarray | None = None
-    r: float = 0.0
-    along_x: bool = True
-
-    def fractional(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q = (points - self.tw) @ self.Rw  # part frame
-        if self.kind == "plane":
-            e = np.array([-self.d[1], self.d[0]])
-            ua, ub = q[:, :2] @ self.d, q[:, :2] @ e
-        else:
-            x, s = q[:, 0], self.r * np.arctan2(q[:, 1], q[:, 2])
-            ua, ub = (x, s) if self.along_x else (s, x)
-        return (ua - self.a0) / self.h, (ub - self.b0) / self.h
-
-    def frame(self, a: np.ndarray, b: np.ndarray):
-        """Surface point, outward normal and unit tangents along ``a`` and ``b`` at grid parameters
-        ``(a, b)`` (n,) [m], world frame, whether or not the node is on the part: ``(P, N, ta, tb)``
-        (n, 3) each (as :func:`surface_grid` makes them)."""
-        a, b = np.asarray(a, float), np.asarray(b, float)
-        if self.kind == "plane":
-            d = np.array([self.d[0], self.d[1], 0.0])
-            e = np.array([-self.d[1], self.d[0], 0.0])
-            P = a[:, None] * d + b[:, None] * e
-            N = np.broadcast_to([0.0, 0.0, 1.0], P.shape)
-            ta, tb = np.broadcast_to(d, P.shape), np.broadcast_to(e, P.shape)
-        else:
-            x, s = (a, b) if self.along_x else (b, a)
-            th = s / self.r
-            sn, cs = np.sin(th), np.cos(th)
-            zero = np.zeros_like(th)
-            P = np.stack([x, self.r * sn, self.r * cs], -1)
-            N = np.stack([zero, sn, cs], -1)
-            tx, ts = np.broadcast_to([1.0, 0.0, 0.0], P.shape), np.stack([zero, cs, -sn], -1)
-            ta, tb = (tx, ts) if self.along_x else (ts, tx)
-        return P @ self.Rw.T + self.tw, N @ self.Rw.T, ta @ self.Rw.T, tb @ self.Rw.T
-
-    def lines(self, major_b: bool, h: float):
-        """How the grid's lines of nodes along the minor axis (``a`` when ``major_b``) follow each
-        other, when they are straight: the node ``m`` lines further along the major axis is at
-        ``C(m) N + S(m) T`` from its line's node (``N`` the normal, ``T`` the major unit tangent of
-        that line): ``(C, S)`` as functions of ``m`` [m], or None (curved lines: a cylinder's arcs)."""
-        if self.kind == "plane":
-            return (lambda m: np.zeros(np.shape(m))), (lambda m: np.asarray(m, float) * h)
-        if major_b != self.along_x:
-            return None  # the lines along the minor axis are arcs
-        r = self.r
-        return (lambda m: -2.0 * r * np.sin(np.asarray(m, float) * h / (2 * r)) ** 2), \
-            (lambda m: r * np.sin(np.asarray(m, float) * h / r))
-
-
-def surface_grid(cell, spacing: float | None = None, bounds=None, surface=None) -> SurfaceGrid:
-    """The polished surface of ``cell`` as a :class:`SurfaceGrid`.
-
-    Args:
-        spacing: grid step [m]; default ``min(1 mm, sqrt(2 r d0) / 3)`` (three nodes per nominal
-            contact half-width on a flat part).
-        bounds: optional ``(a_min, a_max, b_min, b_max)`` [m] to grid only part of the surface.
-        surface: the surface object (default: made from the cell).
-    """
-    tool = cell.tool
-    if spacing is None:
-        spacing = min(1e-3, np.sqrt(2 * tool.radius * tool.penetration) / 3)
-    h = float(spacing)
-    surf = surface if surface is not None else make_surface(cell.workpiece.surface, cell.length_scale)
-    direction = _grid_direction(cell)
-    T = cell.workpiece.pose.matrix
-    Rw, tw = T[:3, :3], T[:3, 3]
-
-    def axis_range(lo, hi, k):
-        if bounds is not None:
-            lo, hi = max(lo, bounds[2 * k]), min(hi, bounds[2 * k + 1])
-        n0, n1 = int(np.floor(lo / h + 1e-9)), int(np.ceil(hi / h - 1e-9))
-        return np.arange(n0, n1 + 1) * h
-
-    if isinstance(surf, Cylinder):
-        r = surf.r
-        along_x = abs(direction[0]) >= abs(direction[1])
-        xr = (-surf.L / 2, surf.L / 2)
-        br = (-r * surf.span / 2, r * surf.span / 2)
-        a = axis_range(*(xr if along_x else br), 0)
-        b = axis_range(*(br if along_x else xr), 1)
-        A, B = np.meshgrid(a, b, indexing="ij")
-        X, S = (A, B) if along_x else (B, A)
-        th = S / r
-        P = np.stack([X, r * np.sin(th), r * np.cos(th)], -1)
-        N = np.stack([np.zeros_like(th), np.sin(th), np.cos(th)], -1)
-        tx = np.broadcast_to([1.0, 0, 0], P.shape)
-        ts = np.stack([np.zeros_like(th), np.cos(th), -np.sin(th)], -1)
-        ta, tb = (tx, ts) if along_x else (ts, tx)
-        valid = (np.abs(X) <= surf.L / 2 + 1e-12) & (np.abs(th) <= surf.span / 2 + 1e-12)
-        area = np.where(valid, h * h, 0.0)
-    else:
-        d = np.array([direction[0], direction[1], 0.0])
-        d /= np.linalg.norm(d)
-        e = np.cross([0, 0, 1.0], d)
-        if isinstance(surf, Plane):
-            cx = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * np.array([surf.Lx / 2, surf.Ly / 2])
-        elif isinstance(surf, Sphere):
-            rho = surf.r * np.sin(min(surf.alpha, np.pi / 2))
-            cx = np.array([[-rho, -rho], [rho, rho]])
-        elif isinstance(surf, Mesh):
-            cx = surf.V[:, :2]
-        else:
-            raise ValueError(f"no contact grid for surface {type(surf).__name__}")
-        pa, pb = cx @ d[:2], cx @ e[:2]
-        a = axis_range(pa.min(), pa.max(), 0)
-        b = axis_range(pb.min(), pb.max(), 1)
-        A, B = np.meshgrid(a, b, indexing="ij")
-        XY = A[..., None] * d[:2] + B[..., None] * e[:2]
-        if isinstance(surf, Plane):
-            P = np.concatenate([XY, np.zeros(A.shape + (1,))], -1)
-            N = np.broadcast_to([0, 0, 1.0], P.shape).copy()
-            valid = (np.abs(XY[..., 0]) <= surf.Lx / 2 + 1e-12) & (np.abs(XY[..., 1]) <= surf.Ly / 2 + 1e-12)
-        elif isinstance(surf, Sphere):
-            if surf.alpha > np.pi / 2:
-                log.warning("sphere cap beyond the equator: the contact grid covers the upper hemisphere only")
-            rr = np.sum(XY ** 2, -1)
-            valid = rr <= (surf.r * np.sin(min(surf.alpha, np.pi / 2))) ** 2 + 1e-15
-            z = np.sqrt(np.maximum(surf.r ** 2 - rr, 0))
-            P = np.concatenate([XY, z[..., None]], -1)
-            N = P / surf.r
-            valid &= N[..., 2] > 0.2
-        else:
-            P, N, hit = surf.raycast(XY.reshape(-1, 2))
-            P, N, valid = P.reshape(A.shape + (3,)), N.reshape(A.shape + (3,)), hit.reshape(A.shape)
-        nz = np.where(valid, np.abs(N[..., 2]), 1.0)
-        area = np.where(valid, h * h / np.maximum(nz, 0.2), 0.0)
-        # displacement on the surface per unit of a (b): d (e) plus the rise of the height field
-        slope = -N[..., :2] / np.maximum(nz, 0.2)[..., None]
-        ta = np.concatenate([np.broadcast_to(d[:2], A.shape + (2,)), (slope @ d[:2])[..., None]], -1)
-        tb = np.concatenate([np.broadcast_to(e[:2], A.shape + (2,)), (slope @ e[:2])[..., None]], -1)
-    P = np.where(valid[..., None], P, np.nan)
-    lattice = None
-    if isinstance(surf, Cylinder):
-        lattice = _Lattice("cylinder", Rw, tw, float(a[0]), float(b[0]), h, r=float(surf.r), along_x=bool(along_x))
-    elif isinstance(surf, Plane):
-        lattice = _Lattice("plane", Rw, tw, float(a[0]), float(b[0]), h, d=d[:2].copy())
-    return SurfaceGrid(a, b, P @ Rw.T + tw, N @ Rw.T, area, valid, ta @ Rw.T, tb @ Rw.T, h, T, lattice)
-
-
-def _grid_direction(cell) -> np.ndarray:
-    """Carrier direction in the part frame (raster direction; else x)."""
-    c = cell.carrier
-    if c.type == "raster" and c.direction is not None:
-        return np.asarray(c.direction, float)
-    return np.array([1.0, 0.0, 0.0])
-
-
-# =============================================================================== contact model
 
 
 @dataclass(frozen=True)
@@ -422,508 +196,124 @@ def _stripe_ratio(p: np.ndarray) -> float:
     return worst
 
 
-def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges):
-    """Add the contributions of stencil hits (flat padded node ``ii``, axial ``z`` [m], ``ρ²`` [m²]) to
-    ``(load = ∫ p dt, dwell = ∫ p/F dt, contact time, tool wear = ∫ p dA dt per bin, force x time and
-    contact time per sample)``. The hits come sample after sample: ``counts`` hits of each sample, of
-    time step ``dts`` [s] (samples without hits have count 0). ``rho2h`` is overwritten."""
-    removal, dwell, ctime, tool_wear, fdt, cdt, ext = acc
-    if not len(ii):
-        return
-    some = counts > 0
-    counts, dts = counts[some], dts[some]
-    # radial interference; the tool's end faces cut the contact line: a node is shared by a
-    # linear ramp over one grid step there (not counted whole or not at all)
-    delta = np.maximum(rho2h, 0.0, out=rho2h)
-    np.sqrt(delta, out=delta)
-    np.subtract(r, delta, out=delta)
-    az = np.abs(zh)
-    end = np.flatnonzero(az > half - 0.5 * h)  # the ramp is 1 elsewhere
-    if len(end):
-        delta[end] *= np.clip((half - az[end]) / h + 0.5, 0.0, 1.0)
-    area = areap if np.isscalar(areap) else areap[ii]
-    starts = np.cumsum(counts) - counts  # each sample's first hit
-    S = np.add.reduceat(delta * area, starts)  # ∫ δ dA per sample [m³]
-    touched = S > 0
-    inv = 1.0 / np.where(touched, S, 1.0)
-    scale = force * inv if force is not None else k  # pressure per interference, per sample
-    rd = np.repeat(dts, counts)  # each hit's time step
-    w = np.repeat(dts * scale, counts) if force is not None else rd * k
-    w *= delta  # p dt
-    lo = int(ii.min())
-    jj = ii - lo
-    n = int(jj.max()) + 1
-    removal[lo:lo + n] += np.bincount(jj, weights=w, minlength=n)
-    t = np.repeat(dts * inv, counts)
-    t *= delta
-    dwell[lo:lo + n] += np.bincount(jj, weights=t, minlength=n)
-    on = delta > 0  # the footprint's axial extent per sample, time-weighted
-    all_on = bool(on.all())  # the hits have ρ < r and |z| < L/2 + h/2: δ > 0 but for rounding
-    ctime[lo:lo + n] += np.bincount(jj, weights=rd if all_on else np.where(on, rd, 0.0), minlength=n)
-    Fs = S * scale
-    fdt[0] += float(np.sum(Fs[touched] * dts[touched]))
-    cdt[0] += float(np.sum(dts[touched]))
-    zlo = np.minimum.reduceat(zh if all_on else np.where(on, zh, np.inf), starts)
-    zhi = np.maximum.reduceat(zh if all_on else np.where(on, zh, -np.inf), starts)
-    ok = np.isfinite(zlo) & np.isfinite(zhi)
-    ext[0] += float(np.sum(0.5 * (zhi[ok] - zlo[ok]) * dts[ok]))
-    nz = len(tool_wear)
-    # the tool-wear bin of each hit (uniform bins; hits beyond the end edges go to the end bins)
-    e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
-    zb = np.subtract(zh, e0)
-    zb *= 1.0 / bw
-    np.floor(zb, out=zb)
-    np.clip(zb, 0, nz - 1, out=zb)
-    w *= area
-    tool_wear += np.bincount(zb.astype(np.intp), weights=w, minlength=nz)
-
-
-def _line_bounds(comp, step: int, K: int):
-    """For the general stencil's rows (``2K+1`` nodes ``j + k step``, ``|k| <= K``, of the flat padded
-    grid ``comp``): per centre node ``j`` the chord step ``T_j = X_{j+step} - X_j`` (3, N) [m] and a
-    bound ``E_j`` (N,) [m] on how far the row's valid nodes are from the straight line
-    ``X_j + k T_j`` (``inf`` where ``X_j`` or ``X_{j+step}`` is off the surface, or the row leaves the
-    array). Off-surface nodes are at ``_FAR``."""
-    X = np.stack(comp)
-    N = X.shape[1]
-    ok = comp[0] != _FAR
-    T = np.zeros((3, N))
-    E = np.full(N, np.inf)
-    lo, hi = K * step, N - K * step
-    if hi <= lo:
-        return T, E
-    X0 = X[:, lo:hi]
-    T[:, lo:hi] = X[:, lo + step:hi + step] - X0
-    Tc = T[:, lo:hi]
-    e = np.zeros(hi - lo)
-    for k in range(-K, K + 1):
-        if k in (0, 1):
-            continue
-        dev = X[:, lo + k * step:hi + k * step] - X0
-        dev -= k * Tc
-        dist = np.sqrt(np.einsum("cn,cn->n", dev, dev))
-        np.maximum(e, np.where(ok[lo + k * step:hi + k * step], dist, 0.0), out=e)
-    E[lo:hi] = np.where(ok[lo:hi] & ok[lo + step:hi + step], e, np.inf)
-    return T, E
-
-
-def _stencil_nodes(comp, grp, slope, m_off, K: int, step_maj: int, step_min: int, base, P, V, r: float, lim: float,
-                   chunk: int, block: int = 131072):
-    """The general stencil of :func:`contact_map`, node by node: for each chunk of ``chunk`` samples of
-    ``grp`` (their row shifts ``slope`` per stencil row ``m_off``, ``2K+1`` nodes per row along the
-    flat padded index step ``step_min``, rows along ``step_maj``, anchored at the flat padded nodes
-    ``base`` of all samples), the hits ``ρ² < r²``, ``|z| < lim`` [m] against the TCPs ``P`` and
-    axes ``V``: yields ``(samples (n,), flat padded node, row of the sample in the chunk, z [m], ρ² [m²],
-    samples whose footprint reaches the stencil's edge)``, the hits of each sample one after the other
-    (stencil row by stencil row, node by node along it).
-
-    Not every node of a stencil row is evaluated: its nodes ``X_k = X_0 + k T + e_k`` with
-    ``|e_k| <= E`` (:func:`_line_bounds`) are at least ``ρ(X_0 + k T) - E`` from the tool axis (the
-    distance to a line is 1-Lipschitz), and ``ρ²(X_0 + k T)`` is a quadratic in ``k``: only the nodes
-    where it is below ``(r + E)²`` (with a margin far above rounding) can touch, one interval of ``k``
-    per row (the whole row where its centre or the next node is off the surface, or where the row is
-    nearly along the axis). In blocks of about
-    ``block`` stencil nodes, the rows with candidates are evaluated over windows of ``k`` as wide as the
-    block's widest interval (the whole rows in several windows), with the same operations in the same
-    order as a whole-stencil evaluation (the same hits and values, bit for bit). The padding keeps
-    every stencil index on the padded grid (``mode="clip"`` only for speed: no index is ever clamped);
-    the nodes of a split row's last window that its previous window took already point at the padded
-    grid's first node (off the surface: never a hit)."""
-    X, Y, Z = comp
-    M2, K2 = len(m_off), 2 * K + 1
-    S = M2 * K2
-    sub = max(1, min(chunk, block // S))  # samples per block
-    mm = m_off * step_maj
-    r2 = r * r
-    T, E = _line_bounds(comp, step_min, K)
-    TX, TY, TZ = T
-    TT = np.einsum("cn,cn->n", T, T)
-    with np.errstate(over="ignore"):
-        R2 = (E + (r + 1e-9 * (1.0 + r))) ** 2  # the reach of a row's line [m²], inf: the whole row
-    for c0 in range(0, len(grp), chunk):
-        g = grp[c0:c0 + chunk]
-        parts, edge = [], 0
-        for s0 in range(0, len(g), sub):
-            gs = g[s0:s0 + sub]
-            n = len(gs)
-            shift = np.rint(slope[c0 + s0:c0 + s0 + n, None] * m_off[None, :]).astype(np.int64)  # (n, M2)
-            rb = shift * step_min
-            rb += mm
-            rb += base[gs][:, None]  # each stencil row's centre node
-            rb = rb.ravel()
-            Pg, Vg = P[gs], V[gs]
-            px, py, pz = Pg[:, 0], Pg[:, 1], Pg[:, 2]
-            vx, vy, vz = Vg[:, 0], Vg[:, 1], Vg[:, 2]
-            # ρ² on the row's line: qa k² + 2 qb k + qc, (M2, n) (the samples' values along the rows)
-            r_ = rb.reshape(n, M2).T
-            ex, ey, ez = np.take(X, r_) - px, np.take(Y, r_) - py, np.take(Z, r_) - pz
-            tx, ty, tz = np.take(TX, r_), np.take(TY, r_), np.take(TZ, r_)
-            ze = ex * vx + ey * vy + ez * vz
-            tv = tx * vx + ty * vy + tz * vz
-            tt = np.take(TT, r_)
-            qa = tt - tv * tv
-            qb = ex * tx + ey * ty + ez * tz - ze * tv
-            qc = ex * ex + ey * ey + ez * ez - ze * ze
-            whole = ~(qa > 1e-6 * tt)
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                disc = qb * qb - qa * (qc - np.take(R2, r_))
-                sq = np.sqrt(np.maximum(disc, 0.0))
-                qa[whole] = 1.0
-                k1 = np.clip((-qb - sq) / qa - 1e-6, -K - 1, K + 1)
-                k2 = np.clip((-qb + sq) / qa + 1e-6, -K - 1, K + 1)
-            k1[whole], k2[whole] = -K, K
-            klo = np.maximum(np.ceil(k1), -K)
-            khi = np.minimum(np.floor(k2), K)
-            cnt = khi - klo + 1
-            cnt[(disc < 0) & ~whole] = 0
-            cnt, klo = cnt.T.ravel(), klo.T.ravel()  # by sample, then stencil row
-            sel = np.flatnonzero(cnt > 0)  # rows with candidates
-            if not len(sel):
-                continue
-            cnt_s, klo_s = cnt[sel].astype(np.int64), klo[sel].astype(np.int64)
-            W = int(np.where(cnt_s < K2, cnt_s, 0).max())
-            W = W or K2
-            npc = (cnt_s + (W - 1)) // W  # windows per row: several for a whole row
-            if W < K2 and np.any(npc > 1):
-                row = np.repeat(sel, npc)
-                p = np.arange(len(row)) - np.repeat(np.cumsum(npc) - npc, npc)
-                start = np.repeat(klo_s, npc) + p * W
-            else:
-                row, start, p = sel, klo_s, None
-            shifted = np.minimum(start, K - W + 1)  # every window inside its stencil row
-            ps = row // M2  # sample of each window in the block
-            # node by window, window by window (the windows' values broadcast along the rows)
-            idx = (rb[row] + shifted * step_min)[None, :] + (np.arange(W) * step_min)[:, None]  # (W, windows)
-            if p is not None:  # the last window of a split row, moved back: drop the nodes already taken
-                w_ = np.flatnonzero((p > 0) & (shifted < start))
-                if len(w_):
-                    part = idx[:, w_]
-                    part[shifted[w_] + np.arange(W)[:, None] < start[w_]] = 0
-                    idx[:, w_] = part
-            start = shifted
-            dx = np.take(X, idx, mode="clip")
-            dx -= np.take(Pg[:, 0], ps)
-            dy = np.take(Y, idx, mode="clip")
-            dy -= np.take(Pg[:, 1], ps)
-            dz = np.take(Z, idx, mode="clip")
-            dz -= np.take(Pg[:, 2], ps)
-            z = dx * np.take(Vg[:, 0], ps)  # z = d . V
-            t = dy * np.take(Vg[:, 1], ps)
-            z += t
-            np.multiply(dz, np.take(Vg[:, 2], ps), out=t)
-            z += t
-            rho2 = dx  # ρ² = |d|² - z²
-            rho2 *= dx
-            np.multiply(dy, dy, out=t)
-            rho2 += t
-            np.multiply(dz, dz, out=t)
-            rho2 += t
-            np.multiply(z, z, out=t)
-            rho2 -= t
-            hit = rho2 < r2
-            np.abs(z, out=t)
-            hit &= t < lim
-            per = np.count_nonzero(hit, axis=0)  # hits per window
-            if not per.any():
-                continue
-            # samples with a hit in the stencil's first or last row or column
-            mi = row - ps * M2
-            on_edge = ((mi == 0) | (mi == M2 - 1)) & (per > 0)
-            on_edge |= (start == -K) & hit[0]
-            on_edge |= (start + (W - 1) == K) & hit[W - 1]
-            se = ps[on_edge]
-            if len(se):
-                edge += 1 + int(np.count_nonzero(se[1:] != se[:-1]))
-            fw = np.flatnonzero(hit.T)  # window by window, node by node along it
-            wf = fw // W
-            at = fw - wf * W
-            at *= len(row)
-            at += wf  # where in the (W, windows) arrays
-            parts.append((np.take(idx, at), np.repeat(ps + s0, per), np.take(z, at), np.take(rho2, at)))
-        if not parts:
-            parts = [(np.empty(0, np.int64), np.empty(0, np.intp), np.empty(0), np.empty(0))]
-        yield (g, *(np.concatenate([p_[i] for p_ in parts]) for i in range(4)), edge)
-
-
-def _row_lines(grid: SurfaceGrid, minor_a: bool):
-    """The grid as straight lines of equally spaced nodes along its minor axis (``a`` when ``minor_a``,
-    else ``b``), when it is one (a plane both ways, a cylinder along its axis: a grid with a
-    :class:`_Lattice` whose lines are straight): every node ``(major M, minor N)`` is
-    ``lines[M] + N step``, the valid nodes of each line are one run ``first[M] <= N <= last[M]``,
-    and the lines follow each other as :meth:`_Lattice.lines` says. Returns ``(first, last (n_major,)
-    int, line_ok (n_major,) bool (the line has a valid node), step (3,) [m], (C, S))``, or None."""
-    v = grid.valid
-    if not v.any() or grid.lattice is None:
-        return None
-    cs = grid.lattice.lines(minor_a, grid.spacing)
-    if cs is None:
-        return None
+def _anchors(motion: ToolMotion, grid: SurfaceGrid):
+    """The polishing samples ``pol``, their TCPs ``P`` [m], axes ``V`` and time steps ``dt`` [s],
+    the grid indices ``(ia, ib)`` of their anchor nodes (the foot of the TCP along the axis) and
+    the axis's components ``(ca, cb)`` along the grid directions (per grid step)."""
     h = grid.spacing
-    t = (grid.ta if minor_a else grid.tb)[v]
-    if np.ptp(t, axis=0).max() > 1e-12:
+    nb = grid.shape[1]
+    Pflat = grid.points.reshape(-1, 3)
+    pol = np.flatnonzero(motion.polishing)
+    P, V, dt = motion.positions[pol], motion.axes[pol], motion.dt[pol]
+    node = grid.nearest_nodes(P)
+    ia, ib = np.divmod(node, nb)
+    ca = np.einsum("nk,nk->n", V, grid.ta.reshape(-1, 3)[node]) / np.einsum(
+        "nk,nk->n", grid.ta.reshape(-1, 3)[node], grid.ta.reshape(-1, 3)[node])
+    cb = np.einsum("nk,nk->n", V, grid.tb.reshape(-1, 3)[node]) / np.einsum(
+        "nk,nk->n", grid.tb.reshape(-1, 3)[node], grid.tb.reshape(-1, 3)[node])
+    # move the anchor to the foot of the TCP along the axis (z = 0): on a convex part the node
+    # nearest to the TCP lies between that foot and the contact, which stays at the carrier point
+    z0 = np.einsum("nk,nk->n", Pflat[node] - P, V)
+    ia = ia - np.rint(z0 * ca / h).astype(int)
+    ib = ib - np.rint(z0 * cb / h).astype(int)
+    return pol, P, V, dt, ia, ib, ca, cb
+
+
+def _groups(ca, cb, L: float, h: float) -> list[tuple[bool, np.ndarray, int]]:
+    """The samples grouped by the grid direction closest to the tool axis (``use_b``), with the
+    half number of stencil rows ``M`` each needs: ``[(use_b, samples, M)]``."""
+    major_b = np.abs(cb) >= np.abs(ca)
+    groups = []
+    for use_b in (True, False):
+        grp = np.flatnonzero(major_b == use_b)
+        if len(grp):
+            cmaj = (cb if use_b else ca)[grp]
+            groups.append((use_b, grp, int(np.ceil(L / 2 * np.max(np.abs(cmaj)) / h)) + 1))
+    return groups
+
+
+def _padded_area(grid: SurfaceGrid, pad: int):
+    """The nodes' area on the padded grid (flat), or one area for all when the valid nodes share it
+    (hits are on valid nodes only)."""
+    na, nb = grid.shape
+    areap = np.zeros((na + 2 * pad, nb + 2 * pad))
+    areap[pad:pad + na, pad:pad + nb] = grid.area
+    area_v = grid.area[grid.valid]
+    if len(area_v) and np.ptp(area_v) <= 1e-12 * area_v.max():
+        return float(area_v[0])
+    return areap.ravel()
+
+
+def _row_group(grid: SurfaceGrid, fp: Footprint, use_b: bool, grp, slope, m_off, M: int, K: int):
+    """The group through the row kernel (:class:`RowStencil`), or None (the general stencil)."""
+    rowgrid = _row_lines(grid, minor_a=use_b) if np.isscalar(fp.area) else None
+    # a plane's stencil unsheared (every row's shift 0) and longer along the tool axis than across:
+    # its rows taken along the axis instead (the same nodes; fewer rows under line contact)
+    along = rowgrid is not None and grid.lattice is not None and grid.lattice.kind == "plane" and M > K \
+        and float(np.max(np.abs(slope))) * M < 0.5 - 1e-9
+    if along:
+        rowgrid = _row_lines(grid, minor_a=not use_b)
+        along = rowgrid is not None
+    if rowgrid is None:
         return None
-    step = t[0] * h
-    Pm = grid.points if not minor_a else grid.points.transpose(1, 0, 2)  # (n_major, n_minor, 3)
-    vm = v if not minor_a else v.T
-    n_major, n_minor = vm.shape
-    line_ok = vm.any(axis=1)
-    first = np.argmax(vm, axis=1)
-    last = n_minor - 1 - np.argmax(vm[:, ::-1], axis=1)
-    if np.any((vm.sum(axis=1) != last - first + 1)[line_ok]):
-        return None  # a line with a gap in its valid nodes
-    lines = np.full((n_major, 3), np.nan)
-    rows = np.flatnonzero(line_ok)
-    lines[rows] = Pm[rows, first[rows]] - first[rows, None] * step
-    I, N = np.nonzero(vm)
-    err = np.abs(lines[I] + N[:, None] * step - Pm[I, N]).max()
-    if not err <= 1e-12 * max(1.0, float(np.abs(Pm[vm]).max())):
-        return None
-    return first, last, line_ok, step, cs
+    rows_b = use_b != along  # the grid direction the rows are numbered along
+    return RowStencil(grid, rowgrid, rows_b, grp, np.zeros(len(grp)) if along else slope,
+                      np.arange(-K, K + 1) if along else m_off, M if along else K, along)
 
 
-def _dots(X, Y):
-    """Row-wise dot products of two (n, 3) arrays."""
-    return np.einsum("nk,nk->n", X, Y)
+def _through_rows(st: RowStencil, fp: Footprint, acc, shape: tuple[int, int]) -> int:
+    """One group through the row kernel, its contact time summed along the rows into ``acc``;
+    returns the samples whose footprint was truncated."""
+    removal, dwell, ctime, tool_wear, fdt, cdt, ext = acc
+    nap, nbp = shape
+    cdiff, ndiff, sums = np.zeros(nap * nbp), np.zeros(nap * nbp, np.int64), np.zeros(3)
+    truncated = _stencil_rows(st, fp, (removal, dwell, tool_wear, cdiff, ndiff, sums))
+    axis = 0 if st.use_b else 1  # the rows' axis: the contact time's differences run along it
+    on = np.cumsum(ndiff.reshape(nap, nbp), axis=axis) > 0.5
+    ctime += np.where(on, np.cumsum(cdiff.reshape(nap, nbp), axis=axis), 0.0).ravel()
+    fdt[0] += sums[0]
+    cdt[0] += sums[1]
+    ext[0] += sums[2]
+    return truncated
 
 
-def _weighted(delta, wt, hits, blocks, w_row, n: int) -> np.ndarray:
-    """``Σ δ w`` per node (``n`` nodes from the chunk's first) over the hits of :func:`_stencil_rows`'
-    dense blocks ``(first row, end row, offset, run length, rows)`` in ``delta``, ``w_row`` per row;
-    ``wt`` the scratch for the weights."""
-    for s, e, o, c, ng in blocks:
-        np.multiply(delta[o:o + c * ng].reshape(c, ng), w_row[s:e], out=wt[o:o + c * ng].reshape(c, ng))
-    return np.bincount(hits, wt[:len(hits)], n)
+def _padded_coordinates(grid: SurfaceGrid, pad: int) -> list[np.ndarray]:
+    """The general stencil's coordinates per component of the padded grid (flat), off-surface
+    nodes at ``_FAR`` (no interference)."""
+    na, nb = grid.shape
+    comp = []
+    for c in range(3):
+        x = np.full((na + 2 * pad, nb + 2 * pad), _FAR)
+        x[pad:pad + na, pad:pad + nb] = np.where(grid.valid, grid.points[..., c], _FAR)
+        comp.append(x.ravel())
+    return comp
 
 
-def _stencil_rows(grid, rowgrid, use_b, grp, slope, m_off, K, P, V, dt, ia, ib, pad, nbp, r, half, h, k, force,
-                  area, tool_edges, acc, chunk, along: bool = False) -> int:
-    """The stencil of :func:`contact_map` on a grid of straight node lines (:func:`_row_lines`: a
-    plane, a cylinder along its axis): the same nodes, hits and weights as the general loop, without
-    visiting the nodes that cannot touch.
-
-    Each stencil row lies on one line, ``m`` lines from the anchor's along the major axis, so its
-    node ``j`` is at ``D + C(m) N + S(m) T + (shift + j) step`` from the TCP (``D``: the stencil's
-    corner node, ``N``, ``T`` the anchor line's normal and major tangent): ``z`` is linear and ``ρ²``
-    quadratic in ``j``, with coefficients that are small matrix products of per-sample dot products
-    and per-row constants. The nodes with ``ρ < r`` and ``|z| < L/2 + h/2``, on the stencil and on
-    the line's run of valid nodes, form one interval, from the roots (a node on a root to within
-    rounding may fall either way: its interference is 0 there). Per row then: the interference of
-    its hits (the rows of one run length in one dense block), the row sums (the force per sample,
-    the tool wear where the row stays in one tool-axis bin), the contact time as a difference along
-    the line (``acc``'s ``cdiff``/``ndiff``, summed along the minor axis afterwards); per hit, the
-    removal and the dwell by ``bincount`` (under a force, the removal is the force times the dwell).
-    ``area``: the nodes' one area [m²]. ``along``: the rows run along the tool axis (a plane's
-    unsheared stencil, taken the other way round: fewer, longer rows under line contact; the
-    roots from the stable quadratic formula, ``ρ²`` nearly constant along a row; the tool wear per
-    hit). Returns the number of samples whose footprint reaches the stencil's edge."""
-    first, last, line_ok, step, (Cf, Sf) = rowgrid
-    lat = grid.lattice
-    n_major = len(first)
-    n_minor = grid.shape[0] if use_b else grid.shape[1]
-    whole = bool(line_ok.all() and np.all(first == 0) and np.all(last == n_minor - 1))  # every node valid
-    big = 1 << 40
-    vlo = np.full(n_major + 2 * pad, big)
-    vhi = np.full(n_major + 2 * pad, -big)
-    vlo[pad:pad + n_major] = np.where(line_ok, first + pad, big)  # padded minor index of the valid run
-    vhi[pad:pad + n_major] = np.where(line_ok, last + pad, -big)
-    amaj, amin = (ib, ia) if use_b else (ia, ib)
-    step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
-    removal, dwell, tool_wear, cdiff, ndiff, sums = acc
-    M2, K2 = len(m_off), 2 * K + 1
-    tt = float(step @ step)
-    lim = half + h / 2
-    r2 = r * r
-    nz = len(tool_wear)
-    e0, bw = tool_edges[0], (tool_edges[-1] - tool_edges[0]) / nz
-    Cm, Sm = Cf(m_off), Sf(m_off)
-    G3 = np.stack([np.ones(M2), Cm, Sm], 1)  # (2M+1, 3): each row's offset in D, N, T
-    G6 = np.stack([np.ones(M2), Cm, Sm, Cm * Cm, Sm * Sm, Cm * Sm], 1)
-    mf = m_off.astype(float)[:, None]
-    tcol = [np.arange(c, dtype=float)[:, None] for c in range(K2 + 1)]  # node t of a run (dense blocks (t, row))
-    tstep = [(np.arange(c) * step_min).astype(np.intp)[:, None] for c in range(K2 + 1)]
-    delta = zb = np.empty(0)
-    ii, wt = np.empty(0, np.intp), np.empty(0)  # a chunk's hits (reused: no fresh pages per chunk)
-    # each line's node at minor index 0, its normal and major tangent
-    if use_b:
-        L0, N0, _, T0 = lat.frame(np.full(n_major, grid.a[0]), grid.b)
-    else:
-        L0, N0, T0, _ = lat.frame(grid.a, np.full(n_major, grid.b[0]))
+def _integrate(grid: SurfaceGrid, fp: Footprint, groups, ca, cb, K: int, acc) -> int:
+    """Every group of samples through its stencil (rows, else node by node), into ``acc``;
+    returns the samples whose footprint was truncated."""
+    na, nb = grid.shape
+    nap, nbp = na + 2 * fp.pad, fp.nbp
     truncated = 0
-    for c0 in range(0, len(grp), chunk):
-        g = grp[c0:c0 + chunk]
-        n = len(g)
-        Vg = V[g]
-        line = amaj[g]
-        N, T = N0[line], T0[line]
-        D = L0[line] + (amin[g] - K)[:, None] * step - P[g]  # the stencil's corner node (row m = 0, j = 0) - TCP
-        beta = Vg @ step  # dz per node along the rows (n,)
-        q2s = np.maximum(tt - beta * beta, 0.0)  # >= tt / 2 unless ``along``
-
-        # rows (2M+1, n): z and ρ² of their first node, half the linear coefficient of ρ² in j
-        J = np.rint(mf * slope[c0:c0 + chunk])  # each row's shift along the minor axis
-        Z0 = G3 @ np.stack([_dots(D, Vg), _dots(N, Vg), _dots(T, Vg)])
-        Z0 += J * beta
-        Q1 = G3 @ np.stack([D @ step, N @ step, T @ step])  # row . step at no shift
-        Q0 = G6 @ np.stack([_dots(D, D), 2 * _dots(D, N), 2 * _dots(D, T), _dots(N, N), _dots(T, T), 2 * _dots(N, T)])
-        Q0 += J * (J * tt + 2.0 * Q1)  # |row|²
-        Q1 += J * tt
-        Q1 -= Z0 * beta
-        Q0 -= Z0 * Z0
-        P1 = Q1 * Q1
-        disc = P1 - q2s * (Q0 - r2)
-        P1 *= 1e-9
-        P1 += q2s * (1e-9 * r2)
-        P1 += disc
-        near = P1 > 0  # the row line meets the tool's cylinder (to rounding)
-        if along:  # or runs inside it, parallel to the axis
-            near |= Q0 < r2
-        sel = np.flatnonzero(near)
-        if not len(sel):
+    comp = None
+    for use_b, grp, M in groups:
+        cmaj = (cb if use_b else ca)[grp]
+        slope = (ca if use_b else cb)[grp] / np.where(cmaj == 0, 1.0, cmaj)
+        m_off = np.arange(-M, M + 1)
+        st = _row_group(grid, fp, use_b, grp, slope, m_off, M, K)
+        if st is not None:
+            truncated += _through_rows(st, fp, acc, (nap, nbp))
             continue
-        mi, sn = np.divmod(sel, n)  # the row's offset and sample in the chunk
-        q0, q1, z0, q2 = Q0.ravel()[sel], Q1.ravel()[sel], Z0.ravel()[sel], q2s[sn]
-        sq = np.sqrt(np.maximum(disc.ravel()[sel], 0.0))
-        # the roots of ρ² = r² (q2 j² + 2 q1 j + q0 - r²), stable also where q2 is ~0 (rows along the axis)
-        qc = q0 - r2
-        tq = -(q1 + np.copysign(sq, q1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            k1, k2 = tq * (1.0 / q2s)[sn], qc / tq
-        lo, hi = np.fmin(k1, k2), np.fmax(k1, k2)
-        flat = np.flatnonzero(tq == 0)  # q1 = 0 and no root: ρ² constant along the row, or touching it
-        if len(flat):
-            inside = (q2[flat] == 0) & (qc[flat] < 0)
-            lo[flat], hi[flat] = np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf)
-        # and |z0 + bs j| < lim: with zs = sign(bs) z0, (-lim - zs) / |bs| < j < (lim - zs) / |bs|
-        sg = np.where(beta < 0, -1.0, 1.0)
-        zs = z0 * sg[sn]
-        iab = (1.0 / np.maximum(np.abs(beta), 1e-300))[sn]
-        lo = np.maximum(lo, (-lim - zs) * iab)
-        hi = np.minimum(hi, (lim - zs) * iab)
-        bs = beta[sn]
-        lms = amaj[g][sn] + (pad + m_off[mi])  # padded line
-        jp = amin[g][sn] + (J.ravel()[sel].astype(np.int64) + (pad - K))  # padded minor index of node j = 0
-        ka = np.ceil(np.clip(lo, 0.0, K2)).astype(np.int64)
-        kb = np.floor(np.clip(hi, -1.0, K2 - 1)).astype(np.int64)
-        am, an = amaj[g], amin[g]
-        reach = int(np.ceil(np.max(np.abs(slope[c0:c0 + chunk])) * M2 / 2)) + K + 1  # of a stencil's minor index
-        if not (whole and am.min() - M2 // 2 >= 0 and am.max() + M2 // 2 < n_major and an.min() - reach >= 0
-                and an.max() + reach < n_minor):  # a stencil off the valid nodes: each line's valid run
-            np.maximum(ka, np.minimum(vlo[lms] - jp, K2), out=ka)
-            np.minimum(kb, vhi[lms] - jp, out=kb)
-        cnt = np.maximum(kb - ka + 1, 0)  # the run of hits ka..kb (rows without: 0)
-        on = cnt > 0
-        trunc = np.zeros(n, bool)
-        trunc[sn[on & ((mi == 0) | (mi == M2 - 1) | (ka == 0) | (kb == K2 - 1))]] = True
-        truncated += int(np.count_nonzero(trunc))
-        dts = dt[g]
-        # z of the runs' ends (z is linear along a row): the footprint's axial extent, the end faces
-        kaf = ka.astype(float)
-        zka, zkb = z0 + bs * kaf, z0 + bs * kb
-        zmin, zmax = np.full(n, np.inf), np.full(n, -np.inf)
-        np.minimum.at(zmin, sn, np.where(on, np.minimum(zka, zkb), np.inf))
-        np.maximum.at(zmax, sn, np.where(on, np.maximum(zka, zkb), -np.inf))
-        got = np.isfinite(zmin)
-        sums[2] += float(np.sum(0.5 * (zmax[got] - zmin[got]) * dts[got]))
-        base = lms * step_maj + (jp + ka) * step_min  # flat padded node of each run's first hit
-        # contact time: + dt at each run's first node, - dt past its last, along the minor axis
-        ends = np.concatenate([base, base + cnt * step_min])
-        lo_c = int(base.min())
-        ends -= lo_c
-        n_c = int(ends.max()) + 1
-        cdiff[lo_c:lo_c + n_c] += np.bincount(ends, np.concatenate([dts[sn], -dts[sn]]), n_c)
-        ndiff[lo_c:lo_c + n_c] += np.bincount(ends[:len(base)], None, n_c) - np.bincount(ends[len(base):], None, n_c)
-        # ρ² along each run from its first hit: c0 + t (c1 + t q2)
-        cc1 = 2.0 * (q1 + q2 * kaf)
-        cc0 = q0 + kaf * (2.0 * q1 + q2 * kaf)
-        end = np.maximum(np.abs(zka), np.abs(zkb)) > half - 0.5 * h  # the tool's end faces cut the run
-        key = (cnt + (K2 + 1) * end).astype(np.int16)
-        if not along:  # the tool-axis bin of each row's hits, or nz where they span two bins
-            ba = np.clip(np.floor((zka - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
-            bb = np.clip(np.floor((zkb - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
-            wbin = np.where(ba == bb, ba, nz)
-        order = np.argsort(key, kind="stable")
-        key, cnt, base, cc0, cc1, q2 = key[order], cnt[order], base[order], cc0[order], \
-            cc1[order], q2[order]
-        nh = int(cnt.sum())
-        if not nh:
-            continue
-        # nodes of a run within one grid step of z (the end faces' ramp): |z| changes by |beta| per node
-        n_end = int(np.ceil(h / max(float(np.min(np.abs(beta))), 1e-300))) + 1 if along else 0
-        if nh > len(delta):
-            delta, ii, wt = np.empty(int(1.25 * nh)), np.empty(int(1.25 * nh), np.intp), np.empty(int(1.25 * nh))
-            zb = np.empty(int(1.25 * nh), np.intp) if along else None
-        rs = np.zeros(len(order))
-        off = np.zeros(len(order), np.int64)  # where each row's first hit is, and its stride (the block's rows)
-        stride = np.ones(len(order), np.int64)
-        blocks = []
-        o = 0
-        bounds = np.concatenate([[0], np.flatnonzero(key[1:] != key[:-1]) + 1, [len(key)]])
-        for s, e in zip(bounds[:-1], bounds[1:]):  # rows of one run length (and end face or not)
-            c, ng = int(cnt[s]), int(e - s)
-            if not c:
-                continue
-            blk = delta[o:o + c * ng].reshape(c, ng)
-            np.multiply(tcol[c], q2[s:e], out=blk)
-            blk += cc1[s:e]
-            blk *= tcol[c]
-            blk += cc0[s:e]
-            np.maximum(blk, 0.0, out=blk)
-            np.sqrt(blk, out=blk)
-            np.subtract(r, blk, out=blk)  # radial interference δ
-            if along:  # the tool-wear bin of each hit: z / bin width is linear along the row
-                rows = order[s:e]
-                zf = wt[o:o + c * ng].reshape(c, ng)  # (scratch until the weights)
-                np.multiply(tcol[c], bs[rows] * (1.0 / bw), out=zf)
-                zf += (zka[rows] - e0) * (1.0 / bw)
-                np.floor(zf, out=zf)
-                np.clip(zf, 0, nz - 1, out=zf)
-                zb[o:o + c * ng].reshape(c, ng)[...] = zf
-            if key[s] > K2:  # the end faces: a node is shared by a linear ramp over one grid step
-                rows = order[s:e]
-                # along the axis only the first and last few nodes of a run can be within h / 2 of an end
-                parts = ((0, c),) if not along or 2 * n_end >= c else ((0, n_end), (c - n_end, c))
-                for t0, t1 in parts:
-                    ze = np.abs(zka[rows] + bs[rows] * tcol[c][t0:t1])
-                    blk[t0:t1] *= np.clip((half - ze) / h + 0.5, 0.0, 1.0)
-            np.add(tstep[c], base[s:e], out=ii[o:o + c * ng].reshape(c, ng))
-            np.add.reduce(blk, axis=0, out=rs[s:e])
-            off[s:e] = o + np.arange(ng)
-            stride[s:e] = ng
-            blocks.append((s, e, o, c, ng))
-            o += c * ng
-        sn = sn[order]
-        S = np.bincount(sn, rs, n) * area  # ∫ δ dA per sample [m³]
-        touched = S > 0
-        inv = 1.0 / np.where(touched, S, 1.0)
-        scale = force * inv if force is not None else np.full(n, float(k))  # pressure per interference
-        c1, c2 = (dts * scale)[sn], (dts * inv)[sn]  # p dt and p / F dt per interference, per row
-        hits = ii[:nh]
-        lo_i = int(base.min())
-        hits -= lo_i
-        n_i = int(hits.max()) + 1
-        dw = _weighted(delta, wt, hits, blocks, c2, n_i)
-        dwell[lo_i:lo_i + n_i] += dw
-        # under a force the removal is F x the dwell
-        removal[lo_i:lo_i + n_i] += force * dw if force is not None else _weighted(delta, wt, hits, blocks, c1, n_i)
-        if along:  # tool wear per hit: wt holds δ p dt / (F dt or k dt) of the last weighting
-            tool_wear += np.bincount(zb[:nh], wt[:nh], nz) * (area * (force if force is not None else 1.0))
-            sums[0] += float(np.sum((S * scale * dts)[touched]))
-            sums[1] += float(np.sum(dts[touched]))
-            continue
-        # tool wear per tool-axis bin: whole rows where both ends are in one bin, else per hit
-        wbin = wbin[order]
-        tool_wear += np.bincount(wbin, rs * c1 * area, nz + 1)[:nz]
-        two = np.flatnonzero((wbin == nz) & (cnt > 0))
-        if len(two):
-            c_ = cnt[two]
-            t_ = np.arange(int(c_.sum())) - np.repeat(np.cumsum(c_) - c_, c_)  # node of each of their hits
-            at = np.repeat(off[two], c_) + t_ * np.repeat(stride[two], c_)
-            zt = np.repeat(zka[order[two]], c_) + np.repeat(bs[order[two]], c_) * t_
-            zbin = np.clip(np.floor((zt - e0) * (1.0 / bw)), 0, nz - 1).astype(np.intp)
-            tool_wear += np.bincount(zbin, delta[at] * np.repeat(c1[two] * area, c_), nz)
-        # force x time and contact time
-        sums[0] += float(np.sum((S * scale * dts)[touched]))
-        sums[1] += float(np.sum(dts[touched]))
+        if comp is None:  # coordinates per component of the padded grid
+            comp = _padded_coordinates(grid, fp.pad)
+        step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
+        base = (fp.ia + fp.pad) * nbp + (fp.ib + fp.pad)
+        hits = _stencil_nodes(comp, grp, slope, m_off, K, step_maj, step_min, base, fp.P, fp.V,
+                              fp.r, fp.half + fp.h / 2, fp.chunk)
+        for g, ii, row, zh, rho2h, edge in hits:
+            truncated += edge
+            _accumulate(acc, ii, np.bincount(row, minlength=len(g)), fp.dt[g], zh, rho2h, fp.r, fp.half, fp.h,
+                        fp.k, fp.force, fp.area, fp.tool_edges)
     return truncated
 
 
@@ -947,102 +337,48 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     """
     r, L, d0 = tool.radius, tool.length, tool.penetration
     k = model.stiffness if model.stiffness is not None else 1.0 / max(d0, 1e-12)  # relative: δ / d0
-    force = model.force
     h = grid.spacing
     na, nb = grid.shape
-    Pflat = grid.points.reshape(-1, 3)
-    pol = np.flatnonzero(motion.polishing)
-    P, V, dt = motion.positions[pol], motion.axes[pol], motion.dt[pol]
-    node = grid.nearest_nodes(P)
-    ia, ib = np.divmod(node, nb)
-    ca = np.einsum("nk,nk->n", V, grid.ta.reshape(-1, 3)[node]) / np.einsum(
-        "nk,nk->n", grid.ta.reshape(-1, 3)[node], grid.ta.reshape(-1, 3)[node])
-    cb = np.einsum("nk,nk->n", V, grid.tb.reshape(-1, 3)[node]) / np.einsum(
-        "nk,nk->n", grid.tb.reshape(-1, 3)[node], grid.tb.reshape(-1, 3)[node])
-    # move the anchor to the foot of the TCP along the axis (z = 0): on a convex part the node
-    # nearest to the TCP lies between that foot and the contact, which stays at the carrier point
-    z0 = np.einsum("nk,nk->n", Pflat[node] - P, V)
-    ia = ia - np.rint(z0 * ca / h).astype(int)
-    ib = ib - np.rint(z0 * cb / h).astype(int)
-    major_b = np.abs(cb) >= np.abs(ca)
+    pol, P, V, dt, ia, ib, ca, cb = _anchors(motion, grid)
     w_cap = np.sqrt(2 * r * model.depth_cap * max(d0, 1e-6))
     K = int(np.ceil(w_cap / h)) + 1
     nz_bins = max(8, round(L / (2 * h)))  # bins of two grid steps: no lattice aliasing
     tool_edges = np.linspace(-L / 2, L / 2, nz_bins + 1)
     tool_wear = np.zeros(nz_bins)
-    truncated = 0
     # groups by the grid direction closest to the tool axis; stencil sizes per group
-    groups = []
-    for use_b in (True, False):
-        grp = np.flatnonzero(major_b == use_b)
-        if len(grp):
-            cmaj = (cb if use_b else ca)[grp]
-            groups.append((use_b, grp, int(np.ceil(L / 2 * np.max(np.abs(cmaj)) / h)) + 1))
+    groups = _groups(ca, cb, L, h)
     # padded grid; off-surface nodes far away (no interference)
     pad = max((g[2] for g in groups), default=0) + K + 2
     nap, nbp = na + 2 * pad, nb + 2 * pad
-    areap = np.zeros((nap, nbp))
-    areap[pad:pad + na, pad:pad + nb] = grid.area
-    areap = areap.ravel()
-    area_v = grid.area[grid.valid]
-    if len(area_v) and np.ptp(area_v) <= 1e-12 * area_v.max():
-        areap = float(area_v[0])  # hits are on valid nodes only: one area for all
+    areap = _padded_area(grid, pad)
     ia, ib = np.clip(ia, 0, na - 1), np.clip(ib, 0, nb - 1)
     removal = np.zeros(nap * nbp)
     dwell = np.zeros(nap * nbp)
     ctime = np.zeros(nap * nbp)
     fdt, cdt, ext = [0.0], [0.0], [0.0]
-    half = L / 2
     acc = (removal, dwell, ctime, tool_wear, fdt, cdt, ext)
-    comp = None
-    for use_b, grp, M in groups:
-        cmaj = (cb if use_b else ca)[grp]
-        slope = (ca if use_b else cb)[grp] / np.where(cmaj == 0, 1.0, cmaj)
-        m_off = np.arange(-M, M + 1)
-        step_maj, step_min = (1, nbp) if use_b else (nbp, 1)
-        rowgrid = _row_lines(grid, minor_a=use_b) if np.isscalar(areap) else None
-        # a plane's stencil unsheared (every row's shift 0) and longer along the tool axis than across:
-        # its rows taken along the axis instead (the same nodes; fewer rows under line contact)
-        along = rowgrid is not None and grid.lattice.kind == "plane" and M > K \
-            and float(np.max(np.abs(slope))) * M < 0.5 - 1e-9
-        if along:
-            rowgrid = _row_lines(grid, minor_a=not use_b)
-            along = rowgrid is not None
-        if rowgrid is not None:
-            cdiff, ndiff, sums = np.zeros(nap * nbp), np.zeros(nap * nbp, np.int64), np.zeros(3)
-            rows_b = use_b != along  # the grid direction the rows are numbered along
-            truncated += _stencil_rows(grid, rowgrid, rows_b, grp, np.zeros(len(grp)) if along else slope,
-                                       np.arange(-K, K + 1) if along else m_off, M if along else K, P, V, dt, ia,
-                                       ib, pad, nbp, r, half, h, k, force, areap, tool_edges,
-                                       (removal, dwell, tool_wear, cdiff, ndiff, sums), chunk, along)
-            axis = 0 if rows_b else 1  # the rows' axis: the contact time's differences run along it
-            on = np.cumsum(ndiff.reshape(nap, nbp), axis=axis) > 0.5
-            ctime += np.where(on, np.cumsum(cdiff.reshape(nap, nbp), axis=axis), 0.0).ravel()
-            fdt[0] += sums[0]
-            cdt[0] += sums[1]
-            ext[0] += sums[2]
-            continue
-        if comp is None:  # coordinates per component of the padded grid
-            comp = []
-            for c in range(3):
-                x = np.full((nap, nbp), _FAR)
-                x[pad:pad + na, pad:pad + nb] = np.where(grid.valid, grid.points[..., c], _FAR)
-                comp.append(x.ravel())
-        hits = _stencil_nodes(comp, grp, slope, m_off, K, step_maj, step_min, (ia + pad) * nbp + (ib + pad), P, V,
-                              r, half + h / 2, chunk)
-        for g, ii, row, zh, rho2h, edge in hits:
-            truncated += edge
-            _accumulate(acc, ii, np.bincount(row, minlength=len(g)), dt[g], zh, rho2h, r, half, h, k, force, areap,
-                        tool_edges)
-    removal = removal.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel()
-    ctime = ctime.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel()
-    dwell = dwell.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].reshape(na, nb)
+    fp = Footprint(P, V, dt, ia, ib, pad, nbp, r, L / 2, h, k, model.force, areap, tool_edges, chunk)
+    truncated = _integrate(grid, fp, groups, ca, cb, K, acc)
+    removal_g = removal.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel().reshape(na, nb)
+    ctime_g = ctime.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel().reshape(na, nb)
+    dwell_g = dwell.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].reshape(na, nb)
     if truncated:
         log.warning("contact footprint truncated in %d of %d samples (interference deeper than %.1f d0 "
                     "or a concave surface); raise ContactModel.depth_cap", truncated, len(pol), model.depth_cap)
-    removal = removal.reshape(na, nb)
-    ctime = ctime.reshape(na, nb)
-    tool_wear = tool_wear / np.diff(tool_edges)  # ∫ p dA dt / dz
+    return _contact_map(grid, motion, tool, model, pol, (ia, ib), (removal_g, dwell_g, ctime_g),
+                        tool_wear / np.diff(tool_edges), tool_edges, (fdt[0], cdt[0], ext[0]), truncated, steady,
+                        R, margin)
+
+
+def _contact_map(grid: SurfaceGrid, motion: ToolMotion, tool, model: ContactModel, pol, anchors, fields_,
+                 tool_wear, tool_edges, sums: tuple[float, float, float], truncated: int, steady, R, margin
+                 ) -> ContactMap:
+    """The :class:`ContactMap` of the integrated fields ``(removal, dwell, contact time)`` (na, nb)
+    and the tool wear ``∫ p dA dt / dz``; ``sums``: force x contact time [N s], contact time [s],
+    footprint half-length x time [m s]."""
+    removal, dwell, ctime = fields_
+    fdt, cdt, ext = sums
+    r, L = tool.radius, tool.length
     physical = model.physical
     if model.preston is not None:
         removal = removal * (model.preston * tool.surface_speed)  # depth [m] (relative without a pressure)
@@ -1051,10 +387,23 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
         tool_wear = tool_wear * (model.preston * tool.surface_speed / model.g_ratio / (2 * np.pi * r))
 
     st = np.ones(len(pol), bool) if steady is None else np.asarray(steady)[pol]
-    region, across, stripe, along, centres = _steady_region(grid, removal, motion.pass_index[pol], st, (ia, ib))
-    vals = removal[region]
-    foot = ext[0] / cdt[0] if cdt[0] > 0 else 0.0  # mean half-length of the footprint along the axis [m]
+    region, across, stripe, along, centres = _steady_region(grid, removal, motion.pass_index[pol], st, anchors)
+    foot = ext / cdt if cdt > 0 else 0.0  # mean half-length of the footprint along the axis [m]
     window = _tool_window(tool_edges, tool_wear, R if R is not None else L / 2, foot, margin)
+    metrics = _contact_metrics(grid, removal, dwell, region, along, stripe, tool_edges, tool_wear, window, model,
+                               physical, tool_physical, (fdt, cdt))
+    metrics.update({"truncated_share": truncated / max(len(pol), 1),
+                    "region_area_m2": float(grid.area[region].sum())})
+    return ContactMap(grid, removal, region, tool_edges, tool_wear, ctime, across, dwell, along, centres, window,
+                      physical, tool_physical, metrics)
+
+
+def _contact_metrics(grid, removal, dwell, region, along, stripe, tool_edges, tool_wear, window, model,
+                     physical: bool, tool_physical: bool, times: tuple[float, float]) -> dict:
+    """:attr:`ContactMap.metrics` but ``truncated_share`` and ``region_area_m2``; ``times``: force x
+    contact time [N s] and contact time [s]."""
+    fdt, cdt = times
+    vals = removal[region]
     zc = 0.5 * (tool_edges[1:] + tool_edges[:-1])
     zin = (zc >= window[0]) & (zc <= window[1])
     mean = float(vals.mean()) if len(vals) else float("nan")
@@ -1065,10 +414,10 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
                                   / max(grid.area[region].sum(), 1e-300)) if len(vals) else float("nan"),
         "stripe_ratio": stripe,
         "dwell_max_s_per_mm2": float(dwell[region].max()) * 1e-6 if len(vals) else float("nan"),
-        "contact_time_s": cdt[0],
+        "contact_time_s": cdt,
     }
     if model.pressure_known:
-        metrics["normal_force_mean_n"] = fdt[0] / cdt[0] if cdt[0] > 0 else float("nan")
+        metrics["normal_force_mean_n"] = fdt / cdt if cdt > 0 else float("nan")
     if physical:
         metrics.update({"removal_mean_um": mean * 1e6, "removal_max_um": float(vals.max()) * 1e6 if len(vals)
                         else float("nan"), "removal_volume_mm3": float(np.sum(removal * grid.area)) * 1e9})
@@ -1081,10 +430,7 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     else:
         metrics["tool_wear_max_relative"] = float(tool_wear.max() / tw_in.mean()) if len(tw_in) and tw_in.mean() > 0 \
             else float("nan")
-    metrics.update({"truncated_share": truncated / max(len(pol), 1),
-                    "region_area_m2": float(grid.area[region].sum())})
-    return ContactMap(grid, removal, region, tool_edges, tool_wear, ctime, across, dwell, along, centres, window,
-                      physical, tool_physical, metrics)
+    return metrics
 
 
 def _tool_window(edges, wear, R: float, foot: float, margin: float) -> tuple[float, float]:

@@ -114,7 +114,7 @@ def _reference_wear(kind, R, a, corner, edges):
 
 
 def ideal_wear_cdf(kind: str, x, R: float) -> np.ndarray:
-    """Closed-form CDF of ``U2`` over a loop with sharp corners (DESIGN §2): arcsine law for the
+    """Closed-form CDF of ``U2`` over a loop with sharp corners (docs/design.md §2): arcsine law for the
     trochoid, uniform on ``[-R, R]`` for Spade and Triangular."""
     c = np.clip(np.asarray(x, float) / R, -1, 1)
     return 0.5 + np.arcsin(c) / np.pi if kind == "trochoid" else 0.5 * (c + 1)
@@ -264,7 +264,10 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
     nb = COVER_BINS_PER_FEED
     per_edges = np.linspace(0, a, nb + 1)
     per_sum = np.zeros(nb)
-    cover_bins, cover_pass, cover_edges, cover_curve = [], None, None, None
+    cover_bins: list[np.ndarray] = []
+    cover_pass = 0
+    cover_edges: np.ndarray = np.array([0.0, a])
+    cover_curve: np.ndarray = np.array([np.nan])
     for index in np.unique(coords.pass_index):
         x_lo, x_hi = steady_range(R, a, loops[int(index)])
         if x_hi - x_lo < a - 1e-12:
@@ -274,7 +277,7 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
         h = _segment_histogram(coords.U1[i][m], coords.U1[j][m], dtseg[m], edges) / np.diff(edges)
         cover_bins.append(h)
         per_sum += h.reshape(-1, nb).sum(0)
-        if cover_pass is None:
+        if len(cover_bins) == 1:  # the first pass with a steady range
             cover_pass, cover_edges, cover_curve = int(index), edges, h
     if cover_bins:
         allbins = np.concatenate(cover_bins)
@@ -333,7 +336,9 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
         share = np.where(point, (x0 >= x_lo) & (x0 <= top), np.abs(c1 - c0) / np.where(point, 1.0, span))
         shift = x_lo + a * np.floor((np.minimum(c0, c1) - x_lo) / a)
         ok = share > 0
-        f0.append((c0 - shift)[ok]), f1.append((c1 - shift)[ok]), fw.append((w * share)[ok])
+        f0.append((c0 - shift)[ok])
+        f1.append((c1 - shift)[ok])
+        fw.append((w * share)[ok])
     Fp = np.zeros(len(fine_p))
     if f0:
         f0, f1, fw = np.concatenate(f0), np.concatenate(f1), np.concatenate(fw)

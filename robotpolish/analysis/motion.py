@@ -72,7 +72,10 @@ class ToolMotion:
             tp = t0 + (p.u - p.u[0]) * T
             w = np.full(len(p), step)
             w[[0, -1]] = step / 2
-            t.append(tp), P.append(p.positions), V.append(p.axes), dt.append(w)
+            t.append(tp)
+            P.append(p.positions)
+            V.append(p.axes)
+            dt.append(w)
             idx.append(np.full(len(p), p.index))
             t0 = tp[-1] + link_time
         return cls(np.concatenate(t), np.concatenate(P), np.concatenate(V), np.concatenate(idx), np.concatenate(dt))

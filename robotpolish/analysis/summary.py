@@ -83,7 +83,9 @@ def ideal_motion(cell, geometries=None) -> ToolMotion:
     t0 = 0.0
     for g in geoms:
         u = np.linspace(0.0, g.loops, g.loops * n + 1)
-        idx.append(np.full(len(u), g.index)), uu.append(u), tt.append(t0 + u * T)
+        idx.append(np.full(len(u), g.index))
+        uu.append(u)
+        tt.append(t0 + u * T)
         t0 += g.loops * T + 1.0
     m = ToolMotion.from_geometries(geoms, np.concatenate(idx), np.concatenate(uu), np.concatenate(tt))
     dt = np.full(len(m), T / n)  # each sample its own step (not half the gap between passes)
@@ -225,7 +227,7 @@ def compare_table(rows) -> str:
 def analysis_row(analysis: Analysis, name: str | None = None, timing: dict | None = None) -> dict:
     """A :func:`compare_table` row from an analysis and optional timing metrics
     (``cycle_time_s``, ``time_proportionality_error``, ``min_loop_time_s``)."""
-    row = {"name": name or (f"{analysis.pattern} {analysis.label}".strip())}
+    row: dict = {"name": name or (f"{analysis.pattern} {analysis.label}".strip())}
     row.update({k: analysis.metrics.get(k) for k in ("wear_cv", "coverage_cv", "removal_cv")})
     row.update(timing or {})
     return row
@@ -295,76 +297,92 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
             fits one piece of that program format (:func:`robotpolish.outputs.exporters.loop_time_cap`). A
             longer loop time is then advised without a change: the passes must be shortened first.
     """
-    m = analysis.metrics
-    out: list[Advice] = []
-    R, a, kind = analysis.R, analysis.a, analysis.pattern
-    to_cell = 1.0 / cell.length_scale  # SI -> the cell file's lengths
-    T = cell.process.loop_time
-    delta = analysis.corner
-    cm = analysis.contact
+    return [*_covering_advice(analysis, cell), *_stripe_advice(analysis, cell),
+            *_wear_advice(analysis, cell, corner, loop_time_cap), *_ideal_advice(analysis, cell, corner, loop_time_cap),
+            *_timing_advice(cell, timing, loop_time_cap)]
 
-    # covering along the carrier: on the removal map (footprint included), else the kinematic density
+
+def _covering_advice(analysis: Analysis, cell) -> list[Advice]:
+    """Covering along the carrier: on the removal map (footprint included), else the kinematic density."""
+    m, cm = analysis.metrics, analysis.contact
+    R, a, kind, delta = analysis.R, analysis.a, analysis.pattern, analysis.corner
+    to_cell = 1.0 / cell.length_scale  # SI -> the cell file's lengths
+    out: list[Advice] = []
     cov_key = "removal_along_cv" if cm is not None else "coverage_cv"
     cov = m.get(cov_key, float("nan"))
-    if np.isfinite(cov) and cov > COVERING_CV_LIMIT:
-        what = ("removal along the carrier (contact model)" if cm is not None
-                else f"covering along the carrier (U1, {COVER_BINS_PER_FEED} bins per feed)")
-        here = periodic_cv(kind, R, a, delta)
-        feeds = triangular_feeds(R, a)
-        scored = sorted((periodic_cv("triangular", R, f, delta), f) for f in feeds)
-        if kind != "triangular":
-            best_cv, best_a = min(scored + [(periodic_cv("triangular", R, a, delta), a)])
-            ch = {"pattern.type": "triangular"}
-            txt = "use the Triangular pattern (the paper's remedy for covering)"
-            if best_a != a:
-                ch["pattern.a"] = round(best_a * to_cell, 4)
-                txt += f" with a = {best_a * 1e3:.2f} mm (2R/a + 1/2 an integer)"
-            out.append(Advice(f"{what} is not uniform: CV {cov:.3f} (limit {COVERING_CV_LIMIT}) for {kind}; {txt}: "
-                              f"periodic covering CV {best_cv:.3f} instead of {here:.3f} at the plan's corner "
-                              f"rounding", cov_key, "lower", ch))
-        elif scored and scored[0][0] < 0.8 * here:
-            best_cv, best_a = scored[0]
-            out.append(Advice(f"{what} is not uniform: CV {cov:.3f} (limit {COVERING_CV_LIMIT}); "
-                              f"a = {best_a * 1e3:.2f} mm "
-                              f"(2R/a + 1/2 an integer) gives a periodic covering CV of {best_cv:.3f} instead of "
-                              f"{here:.3f} with the plan's corner rounding", cov_key, "lower",
-                              {"pattern.a": round(best_a * to_cell, 4)}))
+    if not (np.isfinite(cov) and cov > COVERING_CV_LIMIT):
+        return out
+    what = ("removal along the carrier (contact model)" if cm is not None
+            else f"covering along the carrier (U1, {COVER_BINS_PER_FEED} bins per feed)")
+    here = periodic_cv(kind, R, a, delta)
+    feeds = triangular_feeds(R, a)
+    scored = sorted((periodic_cv("triangular", R, f, delta), f) for f in feeds)
+    if kind != "triangular":
+        best_cv, best_a = min(scored + [(periodic_cv("triangular", R, a, delta), a)])
+        ch = {"pattern.type": "triangular"}
+        txt = "use the Triangular pattern (the paper's remedy for covering)"
+        if best_a != a:
+            ch["pattern.a"] = round(best_a * to_cell, 4)
+            txt += f" with a = {best_a * 1e3:.2f} mm (2R/a + 1/2 an integer)"
+        out.append(Advice(f"{what} is not uniform: CV {cov:.3f} (limit {COVERING_CV_LIMIT}) for {kind}; {txt}: "
+                          f"periodic covering CV {best_cv:.3f} instead of {here:.3f} at the plan's corner "
+                          f"rounding", cov_key, "lower", ch))
+    elif scored and scored[0][0] < 0.8 * here:
+        best_cv, best_a = scored[0]
+        out.append(Advice(f"{what} is not uniform: CV {cov:.3f} (limit {COVERING_CV_LIMIT}); "
+                          f"a = {best_a * 1e3:.2f} mm "
+                          f"(2R/a + 1/2 an integer) gives a periodic covering CV of {best_cv:.3f} instead of "
+                          f"{here:.3f} with the plan's corner rounding", cov_key, "lower",
+                          {"pattern.a": round(best_a * to_cell, 4)}))
+    return out
 
-    # stripes across the carrier: on the removal map, with a step-over that meets the limit
-    stripe = m.get("stripe_ratio", float("nan"))
+
+def _stripe_advice(analysis: Analysis, cell) -> list[Advice]:
+    """Stripes across the carrier: on the removal map, with a step-over that meets the limit."""
+    cm = analysis.contact
+    stripe = analysis.metrics.get("stripe_ratio", float("nan"))
     so = cell.carrier.step_over
-    if cm is not None and np.isfinite(stripe) and stripe < STRIPE_LIMIT and so:
-        where = _dip_place(cm)
-        step = _stripe_step(analysis, cell, so)
-        txt = (f"step-over {so * 1e3:g} mm leaves stripes: {where} the removal dips to {stripe:.2f} of its "
-               f"flanks (limit {STRIPE_LIMIT})")
-        if step is not None:
-            out.append(Advice(txt + f"; a step-over of {step[0] * 1e3:.2f} mm gives about {step[1]:.2f}",
-                              "stripe_ratio", "higher", {"carrier.step_over": round(step[0] * to_cell, 4)}))
-        else:
-            out.append(Advice(txt + "; no smaller step-over down to half of it meets the limit", "stripe_ratio",
-                              "higher"))
+    if not (cm is not None and np.isfinite(stripe) and stripe < STRIPE_LIMIT and so):
+        return []
+    where = _dip_place(cm)
+    step = _stripe_step(analysis, cell, so)
+    txt = (f"step-over {so * 1e3:g} mm leaves stripes: {where} the removal dips to {stripe:.2f} of its "
+           f"flanks (limit {STRIPE_LIMIT})")
+    if step is not None:
+        return [Advice(txt + f"; a step-over of {step[0] * 1e3:.2f} mm gives about {step[1]:.2f}",
+                       "stripe_ratio", "higher", {"carrier.step_over": round(step[0] * (1.0 / cell.length_scale), 4)})]
+    return [Advice(txt + "; no smaller step-over down to half of it meets the limit", "stripe_ratio", "higher")]
 
-    # tool wear: the contact model's profile over the part of the tool that touches
+
+def _wear_advice(analysis: Analysis, cell, corner, loop_time_cap) -> list[Advice]:
+    """Tool wear: the contact model's profile over the part of the tool that touches."""
+    cm, R, kind, delta = analysis.contact, analysis.R, analysis.pattern, analysis.corner
     w_key = "tool_wear_cv" if cm is not None else "wear_cv"
-    w = m.get(w_key, float("nan"))
-    if np.isfinite(w) and w > WEAR_CV_LIMIT:
-        where = (f"over z in [{cm.tool_window[0] * 1e3:.1f}, {cm.tool_window[1] * 1e3:.1f}] mm of the tool"
-                 if cm is not None else f"over |U2| <= {R * (1 - MARGIN) * 1e3:.1f} mm")
-        txt = f"tool wear is not uniform along the tool axis: CV {w:.3f} {where} (limit {WEAR_CV_LIMIT})"
-        if kind == "trochoid":
-            out.append(Advice(txt + "; the Spade pattern wears the tool evenly (same U1)", w_key, "lower",
-                              {"pattern.type": "spade"}))
-        elif delta > 0:
-            t_sharp = _sharp_loop_time(corner, T, delta, cell)
-            more, ch = _longer_loop(t_sharp * 1.02, loop_time_cap)
-            out.append(Advice(txt + f"; the corner rounding makes the stroke dwell at its ends: sharp corners hold "
-                              f"from a loop time of {t_sharp:.2f} s{more}", w_key, "lower", ch))
+    w = analysis.metrics.get(w_key, float("nan"))
+    if not (np.isfinite(w) and w > WEAR_CV_LIMIT):
+        return []
+    where = (f"over z in [{cm.tool_window[0] * 1e3:.1f}, {cm.tool_window[1] * 1e3:.1f}] mm of the tool"
+             if cm is not None else f"over |U2| <= {R * (1 - MARGIN) * 1e3:.1f} mm")
+    txt = f"tool wear is not uniform along the tool axis: CV {w:.3f} {where} (limit {WEAR_CV_LIMIT})"
+    if kind == "trochoid":
+        return [Advice(txt + "; the Spade pattern wears the tool evenly (same U1)", w_key, "lower",
+                       {"pattern.type": "spade"})]
+    if delta > 0:
+        t_sharp = _sharp_loop_time(corner, cell.process.loop_time, delta, cell)
+        more, ch = _longer_loop(t_sharp * 1.02, loop_time_cap)
+        return [Advice(txt + f"; the corner rounding makes the stroke dwell at its ends: sharp corners hold "
+                       f"from a loop time of {t_sharp:.2f} s{more}", w_key, "lower", ch)]
+    return []
 
-    # the paper's ideal: time at the stroke ends
+
+def _ideal_advice(analysis: Analysis, cell, corner, loop_time_cap) -> list[Advice]:
+    """The paper's ideal: time at the stroke ends, the realized motion against the analytic
+    densities, footprints deeper than modelled."""
+    m, R, kind, delta = analysis.metrics, analysis.R, analysis.pattern, analysis.corner
+    out: list[Advice] = []
     outer, outer_i = m.get("wear_outer_share", np.nan), m.get("wear_outer_share_ideal", np.nan)
     if np.isfinite(outer) and outer - outer_i > OUTER_SHARE_GAP and delta > 0 and kind != "trochoid":
-        t_sharp = _sharp_loop_time(corner, T, delta, cell)
+        t_sharp = _sharp_loop_time(corner, cell.process.loop_time, delta, cell)
         lo, hi = getattr(corner, "radius_min_m", None), getattr(corner, "radius_m", None)
         size = (f"{lo * 1e3:.2f}–{hi * 1e3:.2f} mm per corner, {_radius(R, delta) * 1e3:.2f} mm on average"
                 if lo is not None and hi is not None and hi > lo else f"{_radius(R, delta) * 1e3:.2f} mm")
@@ -372,7 +390,6 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
         out.append(Advice(f"the corner rounding ({size}) spends {outer:.2f} of the polishing "
                           f"time in the outer 10 % of the stroke (ideal {outer_i:.2f}); sharp corners hold from a "
                           f"loop time of {t_sharp:.2f} s{more}", "wear_outer_share", "lower", ch))
-
     err = m.get("wear_error", 0.0)
     if np.isfinite(err) and err > 2 * IDEAL_TOLERANCE:
         out.append(Advice(f"the realized motion departs from the ideal pattern: wear density {err:.3f} and covering "
@@ -381,20 +398,27 @@ def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
     if m.get("truncated_share", 0) > 0:
         out.append(Advice(f"contact deeper than modelled in {m['truncated_share'] * 100:.1f} % of the samples; "
                           "the removal map underestimates there (raise ContactModel.depth_cap)", "truncated_share"))
-    if timing:
-        e = timing.get("time_proportionality_error")
-        if e is not None and np.isfinite(e) and e > PROPORTIONALITY_LIMIT:
-            share = timing.get("time_share_off_rate")
-            tmin = timing.get("min_loop_time_s", timing.get("min_feasible_loop_time_s"))
-            s = (f"loop time {T:g} s breaks u ∝ t: max |du/dt·T - 1| = {e * 100:.1f} %")
-            if share is not None and np.isfinite(share):
-                s += f" over {share * 100:.1f} % of the polishing time"
-            ch = {}
-            if tmin is not None and np.isfinite(tmin):
-                more, ch = _longer_loop(float(tmin) * 1.02, loop_time_cap)
-                s += f"; the robot holds the rate from a loop time of {tmin:.3f} s{more}"
-            out.append(Advice(s, "time_proportionality_error", "lower", ch))
     return out
+
+
+def _timing_advice(cell, timing: dict | None, loop_time_cap) -> list[Advice]:
+    """The time law: a loop time that breaks ``u`` proportional to time."""
+    if not timing:
+        return []
+    T = cell.process.loop_time
+    e = timing.get("time_proportionality_error")
+    if not (e is not None and np.isfinite(e) and e > PROPORTIONALITY_LIMIT):
+        return []
+    share = timing.get("time_share_off_rate")
+    tmin = timing.get("min_loop_time_s", timing.get("min_feasible_loop_time_s"))
+    s = (f"loop time {T:g} s breaks u ∝ t: max |du/dt·T - 1| = {e * 100:.1f} %")
+    if share is not None and np.isfinite(share):
+        s += f" over {share * 100:.1f} % of the polishing time"
+    ch: dict = {}
+    if tmin is not None and np.isfinite(tmin):
+        more, ch = _longer_loop(float(tmin) * 1.02, loop_time_cap)
+        s += f"; the robot holds the rate from a loop time of {tmin:.3f} s{more}"
+    return [Advice(s, "time_proportionality_error", "lower", ch)]
 
 
 def _longer_loop(T: float, cap: tuple[float, str] | None) -> tuple[str, dict]:
@@ -446,6 +470,8 @@ def _stripe_step(analysis: Analysis, cell, step: float) -> tuple[float, float] |
     pass's profile shifted by the step-over; one pass's profile is the contact model run on the
     middle pass alone. Candidates: ``2R/k`` (flat for a uniform U2 density) and a scan."""
     cm = analysis.contact
+    if cm is None:
+        return None
     c = cm.pass_centres
     if len(c) < 2:
         return None
@@ -472,7 +498,7 @@ def _pass_profile(analysis: Analysis, cell, index: int) -> np.ndarray | None:
     """Across-carrier removal profile of pass ``index`` alone over its steady rows (grid spacing):
     the contact model run on that pass's samples only."""
     cm, motion = analysis.contact, analysis.motion
-    if motion is None:
+    if motion is None or cm is None or cm.along_profile is None:
         return None
     keep = np.where(motion.pass_index == index, index, -1)
     one = ToolMotion(motion.t, motion.positions, motion.axes, keep, motion.dt)
@@ -483,7 +509,7 @@ def _pass_profile(analysis: Analysis, cell, index: int) -> np.ndarray | None:
         return None
     v = cm.grid.valid[rows]
     prof = np.where(v, single.removal[rows], 0.0).sum(0) / np.maximum(v.sum(0), 1)
-    nz = np.flatnonzero(prof > 1e-6 * prof.max()) if prof.max() > 0 else []
+    nz = np.flatnonzero(prof > 1e-6 * prof.max()) if prof.max() > 0 else np.zeros(0, int)
     if not len(nz):
         return None
     return prof[nz[0]:nz[-1] + 1]

@@ -125,9 +125,9 @@ def _advance(cm, Q, M, pairs, spacing: float):
     dreq = list(ddata.distanceRequests)  # live references, built once (indexing the vector costs ~0.4 us)
     mind = np.full(len(cm.pairs), np.inf)
     argk = np.zeros(len(cm.pairs), dtype=int)
-    ek = {int(p): [] for p in pairs}
-    ed = {int(p): [] for p in pairs}
-    rows = {int(p): memoryview(np.ascontiguousarray(M[int(p)])) for p in pairs}  # scalar reads as floats
+    ek: dict[int, list[int]] = {int(p): [] for p in pairs}
+    ed: dict[int, list[float]] = {int(p): [] for p in pairs}
+    rows = {int(p): np.ascontiguousarray(M[int(p)]).data for p in pairs}  # memoryviews: scalar reads as floats
     heap = [(0, int(p)) for p in pairs]
     heapq.heapify(heap)
     last = len(Q) - 1
@@ -190,9 +190,9 @@ def _uncleared(M, evals, n_conf: int, margin: float):
         prs.append(np.full(len(left), p, dtype=int))
     if not cfg:
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    cfg, prs = np.concatenate(cfg), np.concatenate(prs)
-    o = np.lexsort((prs, cfg))
-    return cfg[o], prs[o]
+    cfg_all, prs_all = np.concatenate(cfg), np.concatenate(prs)
+    o = np.lexsort((prs_all, cfg_all))
+    return cfg_all[o], prs_all[o]
 
 
 def _process_contact(cm, trajectory, R, tol: Tolerances):
@@ -266,7 +266,7 @@ def _check_collision(cm, trajectory, toolpath, program, tol: Tolerances) -> Chec
     n_coll = 0
     bounds = np.flatnonzero(np.diff(ucfg)) + 1 if len(ucfg) else np.zeros(0, dtype=int)
     starts = np.concatenate([[0], bounds]).astype(int) if len(ucfg) else []
-    ends = np.append(bounds, len(ucfg)).astype(int) if len(ucfg) else []
+    ends: np.ndarray | list = np.append(bounds, len(ucfg)).astype(int) if len(ucfg) else []
     ucfg_l, upair_l = ucfg.tolist(), upair.tolist()
     for a, b in zip(starts, ends):
         i = ucfg_l[a]
@@ -278,7 +278,7 @@ def _check_collision(cm, trajectory, toolpath, program, tol: Tolerances) -> Chec
                 hits.append(i)
                 break
     t_coll = time.perf_counter() - t0
-    per_pair = {}
+    per_pair: dict[int, dict] = {}
     first = None
     res = gd.collisionResults
     cc = pin.computeCollisions

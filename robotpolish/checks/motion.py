@@ -45,7 +45,7 @@ def lever_arms(cm) -> np.ndarray:
     joint ``j`` (0 when ``g`` does not move with ``j``) [m]. Serial or tree models."""
     m, gm = cm.model, cm.collision_model
     nj = m.njoints
-    ancestors = [[] for _ in range(nj)]
+    ancestors: list[list[int]] = [[] for _ in range(nj)]
     for k in range(1, nj):
         a, chain = k, []
         while a > 0:

@@ -59,8 +59,10 @@ def _lengths(cell: Cell):
     if t.mount is not None:
         arm = [("tool.mount.xyz", float(np.linalg.norm(t.mount.xyz)))]
     else:
-        arm = [("tool.pose.xyz", float(np.linalg.norm(t.pose.xyz - cell.robot.base.xyz))),
-               ("workpiece.mount.xyz", float(np.linalg.norm(cell.workpiece.mount.xyz)))]
+        pose, mount = t.pose, cell.workpiece.mount
+        assert pose is not None and mount is not None  # the parser requires both without tool.mount
+        arm = [("tool.pose.xyz", float(np.linalg.norm(pose.xyz - cell.robot.base.xyz))),
+               ("workpiece.mount.xyz", float(np.linalg.norm(mount.xyz)))]
     out = [("tool.radius", t.radius), ("tool.length", t.length), *arm,
            ("tool.holder.length", t.holder_length), ("tool.spindle.length", t.spindle_length),
            ("tool.spindle.radius", t.spindle_radius),
@@ -81,6 +83,7 @@ def _extent_and_area(cell: Cell, surface) -> tuple[float, float]:
     """The largest extent [m] of the polished surface and its area [m²]."""
     s = cell.workpiece.surface
     if s.type == "plane":
+        assert s.size is not None  # a plane has a size (the parser says so)
         return max(s.size), s.size[0] * s.size[1]
     if s.type == "cylinder":
         arc = s.radius * s.angle

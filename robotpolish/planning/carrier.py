@@ -1,4 +1,4 @@
-"""Carrier toolpath (paper §2, DESIGN §3): read or generate the points ``M_i`` with tool axes
+"""Carrier toolpath (paper §2, docs/design.md §3): read or generate the points ``M_i`` with tool axes
 ``V_i``, smooth them with a quintic spline through every point, reparametrise by arc length.
 
 Carrier points are contact points on the workpiece surface (part frame); robotpolish adds the
@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import csv
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import BSpline, make_interp_spline
 
 from robotpolish.errors import CellError
 from robotpolish.model.surfaces import CarrierPoints
@@ -39,8 +40,8 @@ class Carrier:
     axes: np.ndarray  # (k, 3) V_i
     normals: np.ndarray  # (k, 3) surface normals at M_i
     knots: np.ndarray  # (k,) spline parameter w at each M_i
-    spline: object  # scipy BSpline, w -> (3,)
-    normal_spline: object  # same degree through the normals (renormalised on evaluation)
+    spline: BSpline  # w -> (3,)
+    normal_spline: BSpline  # same degree through the normals (renormalised on evaluation)
     s_table: np.ndarray  # (N,) arc length at w_table
     w_table: np.ndarray  # (N,)
     length: float  # [m]
@@ -133,50 +134,111 @@ def smooth(raw: CarrierPoints, normals: np.ndarray, table_per_knot: int = 4) -> 
 # ------------------------------------------------------------------ imports
 
 
-def read_points_csv(path: Path, scale: float) -> list[CarrierPoints]:
-    """Carrier passes from a CSV of ``x,y,z,i,j,k`` rows (optional header; blank line = new pass)."""
-    passes, rows = [], []
-    has_pass = None
-    last_pass = None
+class _Passes:
+    """The passes read so far: lists of ``(values, line number)`` rows."""
+
+    def __init__(self) -> None:
+        self.passes: list[list[tuple[list[float], int]]] = []
+        self.rows: list[tuple[list[float], int]] = []
+
+    def cut(self) -> None:
+        """End the current pass (if it has rows)."""
+        if self.rows:
+            self.passes.append(self.rows)
+            self.rows = []
+
+    def done(self) -> list[list[tuple[list[float], int]]]:
+        self.cut()
+        return self.passes
+
+
+def _read_text(path: Path, not_text: str, errors: str | None = None) -> str:
+    """The text of ``path``; CellError when it cannot be read (``not_text``: when it is not text)."""
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text(errors=errors)
     except UnicodeDecodeError:
-        raise CellError("not a text file (expected CSV rows x,y,z,i,j,k)", path) from None
+        raise CellError(not_text, path) from None
     except OSError as exc:
         raise CellError(f"cannot read: {exc.strerror or exc}", path) from None
+
+
+def _numbers(cells: list[str]) -> list[float] | None:
+    """The CSV cells as numbers (empty cells left out), or None when one is not a number."""
+    try:
+        return [float(c) for c in cells if c != ""]
+    except ValueError:
+        return None
+
+
+def read_points_csv(path: Path, scale: float) -> list[CarrierPoints]:
+    """Carrier passes from a CSV of ``x,y,z,i,j,k`` rows (optional header; blank line = new pass)."""
+    acc = _Passes()
+    has_pass = None
+    last_pass = None
+    text = _read_text(path, "not a text file (expected CSV rows x,y,z,i,j,k)")
     for no, row in enumerate(csv.reader(text.splitlines()), 1):
         cells = [c.strip() for c in row]
         if not any(cells):
-            if rows:
-                passes.append(rows)
-                rows = []
+            acc.cut()
             continue
         if cells[0].startswith("#"):
             continue
-        try:
-            vals = [float(c) for c in cells if c != ""]
-        except ValueError:
-            if no == 1 or not passes and not rows:
+        vals = _numbers(cells)
+        if vals is None:
+            if no == 1 or not acc.passes and not acc.rows:
                 has_pass = [c.lower() for c in cells][:1] == ["pass"]
                 continue  # header
-            raise CellError(f"expected numbers x,y,z,i,j,k, got {','.join(cells)!r}", path, line=no) from None
+            raise CellError(f"expected numbers x,y,z,i,j,k, got {','.join(cells)!r}", path, line=no)
         if has_pass:
             p, vals = vals[0], vals[1:]
-            if last_pass is not None and p != last_pass and rows:
-                passes.append(rows)
-                rows = []
+            if last_pass is not None and p != last_pass:
+                acc.cut()
             last_pass = p
         if len(vals) != 6:
             raise CellError(f"expected 6 values x,y,z,i,j,k, got {len(vals)}", path, line=no)
         if not all(np.isfinite(vals)):
             raise CellError(f"expected finite numbers x,y,z,i,j,k, got {','.join(cells)!r}", path, line=no)
-        rows.append((vals, no))
-    if rows:
-        passes.append(rows)
-    return _to_carriers(passes, scale, path)
+        acc.rows.append((vals, no))
+    return _to_carriers(acc.done(), scale, path)
 
 
 _GOTO = re.compile(r"^\s*GOTO\s*/\s*(.*)$", re.IGNORECASE)
+
+
+def _cl_records(text: str) -> Iterator[tuple[str | None, int]]:
+    """The records of CL data, continuation lines (``$`` at the end) joined, with their first
+    line number; a ``$$ PASS`` comment as ``(None, line)``; other comments and empty records
+    left out."""
+    record, start = "", 0
+    for no, line in enumerate(text.splitlines(), 1):
+        stripped = line.strip()
+        if not record and stripped.startswith("$$"):
+            if stripped[2:].strip().upper().startswith("PASS"):
+                yield None, no
+            continue
+        if not record:
+            start = no
+        if stripped.endswith("$") and not stripped.endswith("$$"):
+            record += stripped[:-1]
+            continue
+        record += stripped
+        rec, record = record, ""
+        if rec:
+            yield rec, start
+
+
+def _goto_values(rec: str, body: str, path: Path, start: int) -> list[float]:
+    """``x,y,z,i,j,k`` of a ``GOTO`` record (``body``: what follows ``GOTO/``)."""
+    try:
+        vals = [float(x) for x in body.split(",") if x.strip()]
+    except ValueError:
+        raise CellError(f"malformed GOTO record {rec!r}", path, line=start) from None
+    if len(vals) < 6:
+        raise CellError(f"GOTO record needs x,y,z,i,j,k (5-axis CL data), got {len(vals)} values",
+                        path, line=start)
+    if not all(np.isfinite(vals[:6])):
+        raise CellError(f"GOTO record with a value that is not a finite number: {rec!r}", path, line=start)
+    return vals[:6]
 
 
 def read_cldata(path: Path, scale: float) -> list[CarrierPoints]:
@@ -186,50 +248,16 @@ def read_cldata(path: Path, scale: float) -> list[CarrierPoints]:
     ``UNITS``, ``CUTTER``, ``FEDRAT``, ``MULTAX``, ``FINI`` ...) and ``$$`` comments are ignored; a
     ``RAPID`` record or a ``$$ PASS`` comment ends the current pass.
     """
-    try:
-        text = Path(path).read_text(errors="replace")
-    except OSError as exc:
-        raise CellError(f"cannot read: {exc.strerror or exc}", path) from None
-    passes, rows = [], []
-    record, start = "", 0
-    for no, line in enumerate(text.splitlines(), 1):
-        stripped = line.strip()
-        if not record and stripped.startswith("$$"):
-            if stripped[2:].strip().upper().startswith("PASS") and rows:
-                passes.append(rows)
-                rows = []
-            continue
-        if not record:
-            start = no
-        if stripped.endswith("$") and not stripped.endswith("$$"):
-            record += stripped[:-1]
-            continue
-        record += stripped
-        rec, record = record, ""
-        if not rec:
-            continue
-        word = re.split(r"[/\s]", rec, maxsplit=1)[0].upper()
-        if word == "RAPID":
-            if rows:
-                passes.append(rows)
-                rows = []
+    text = _read_text(path, "not a text file (expected CL data)", errors="replace")
+    acc = _Passes()
+    for rec, start in _cl_records(text):
+        if rec is None or re.split(r"[/\s]", rec, maxsplit=1)[0].upper() == "RAPID":
+            acc.cut()
             continue
         m = _GOTO.match(rec)
-        if not m:
-            continue
-        try:
-            vals = [float(x) for x in m.group(1).split(",") if x.strip()]
-        except ValueError:
-            raise CellError(f"malformed GOTO record {rec!r}", path, line=start) from None
-        if len(vals) < 6:
-            raise CellError(f"GOTO record needs x,y,z,i,j,k (5-axis CL data), got {len(vals)} values",
-                            path, line=start)
-        if not all(np.isfinite(vals[:6])):
-            raise CellError(f"GOTO record with a value that is not a finite number: {rec!r}", path, line=start)
-        rows.append((vals[:6], start))
-    if rows:
-        passes.append(rows)
-    return _to_carriers(passes, scale, path)
+        if m:
+            acc.rows.append((_goto_values(rec, m.group(1), path, start), start))
+    return _to_carriers(acc.done(), scale, path)
 
 
 def _to_carriers(passes, scale, path) -> list[CarrierPoints]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from robotpolish.planning.patterns import corner_halfwidth, corner_quarters, corner_radius
-from robotpolish.planning.timing import max_uniform_rate, pass_spline
+from robotpolish.planning.timing import JointLimits, max_uniform_rate, pass_spline
 
 log = logging.getLogger(__name__)
 
@@ -110,8 +110,9 @@ class CornerRounding:
 
     def metrics(self) -> dict:
         """``corner_radius_mm``, ``corner_halfwidth_loops`` and, when measured, ``sharp_loop_time_s``."""
-        out = {"corner_radius_mm": self.radius_m * 1e3, "corner_halfwidth_loops": self.halfwidth_loops}
-        if self.halfwidth_min_loops is not None:
+        out: dict[str, float | None] = {"corner_radius_mm": self.radius_m * 1e3,
+                                        "corner_halfwidth_loops": self.halfwidth_loops}
+        if self.halfwidth_min_loops is not None and self.radius_min_m is not None:
             out["corner_radius_min_mm"] = self.radius_min_m * 1e3
             out["corners_sharp_share"] = self.sharp_share
         if self.sharp_loop_time_s is not None:
@@ -169,6 +170,144 @@ def corner_loop_times(u, rate, kind: str, loops: int, reach: float):
     return quarters, t_corner
 
 
+def _preset_corners(cell, solve, limits):
+    """The trochoid (no corners) or the cell's own ``pattern.corner_radius``: ``(toolpath,
+    joint_path, CornerRounding)``; None when the rounding is to be chosen."""
+    R, T = cell.pattern.R, cell.process.loop_time
+    if cell.pattern.type == "trochoid":
+        tp, jp = solve(0.0)
+        return tp, jp, CornerRounding("none (the trochoid has no corners)", 0.0, 0.0)
+    if cell.pattern.corner_radius is None:
+        return None
+    d = corner_halfwidth(cell.pattern.corner_radius, R)
+    tp, jp = solve(d)
+    rate = rate_summary(jp, limits, T)
+    if d == 0:
+        mode = ("sharp (from the cell)" if rate.holds else
+                f"sharp (from the cell): the robot cannot hold the rate at the reversals, the timing slows "
+                f"there; sharp corners hold from a loop time of {rate.min_feasible_loop_time_s:.3f} s")
+        return tp, jp, CornerRounding(mode, 0.0, 0.0, rate, rate)
+    return tp, jp, CornerRounding("from the cell", corner_radius(R, d), d, rate)
+
+
+@dataclass(frozen=True)
+class _CornerSearch:
+    """What the automatic search knows of the passes: their geometries and corners by pass index,
+    the pattern kind, the reach of a corner [loops] and the limits."""
+
+    geoms: dict
+    quarters: dict
+    kind: str
+    reach: float
+    limits: JointLimits
+    loop_time: float
+
+    def measure(self, jp) -> tuple[RateSummary, dict[int, np.ndarray]]:
+        """The rate summary and, per pass, the corners' loop times [s], from one spline per pass."""
+        rates = pass_rates(jp, self.limits)
+        times = {pj.index: corner_loop_times(pj.u, rates[pj.index], self.kind, self.geoms[pj.index].loops,
+                                             self.reach)[1]
+                 for pj in jp.passes}
+        return rate_summary(jp, self.limits, self.loop_time, rates), times
+
+    def widths(self, d: dict) -> list[np.ndarray]:
+        """Per pass, per quarter loop, from the corners' half-widths ``d`` [loops]."""
+        out = []
+        for i in sorted(self.geoms):
+            w = np.zeros(4 * self.geoms[i].loops + 1)
+            w[self.quarters[i]] = d[i] if i in d else 0.0
+            out.append(w)
+        return out
+
+
+@dataclass(frozen=True)
+class _BlendCurve:
+    """How the loop time a corner allows falls with its blend half-width: ``ratio`` (loop time over
+    the sharp corner's) at the half-widths ``grid`` [loops], log-log between the probes."""
+
+    grid: np.ndarray
+    ratio: np.ndarray
+
+    def width_for(self, r):
+        """The smallest half-width [loops] whose ratio on the curve is at most ``r`` (the cap if none);
+        log-log between the probes, linear from sharp to the first."""
+        grid, ratio = self.grid, self.ratio
+        lg, lr = np.log(np.maximum(grid, 1e-12)), np.log(ratio)
+        r = np.asarray(r, dtype=float)
+        k = np.clip(np.searchsorted(-ratio, -r, side="left"), 1, len(grid) - 1)  # first grid ratio <= r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(ratio[k] < ratio[k - 1], (lr[k - 1] - np.log(r)) / (lr[k - 1] - lr[k]), 1.0)
+            lin = np.where(ratio[k] < ratio[k - 1], (ratio[k - 1] - r) / (ratio[k - 1] - ratio[k]), 1.0)
+        f = np.clip(f, 0.0, 1.0)
+        out = np.where(k == 1, grid[1] * np.clip(lin, 0.0, 1.0), np.exp(lg[k - 1] + f * (lg[k] - lg[k - 1])))
+        return np.where(r <= ratio[-1], MAX_CORNER, np.where(r >= 1.0, 0.0, out))
+
+    def ratio_at(self, w):
+        """The ratio on the curve at half-widths ``w`` [loops]."""
+        grid, ratio = self.grid, self.ratio
+        lg, lr = np.log(np.maximum(grid, 1e-12)), np.log(ratio)
+        w = np.asarray(w, dtype=float)
+        k = np.clip(np.searchsorted(grid, w, side="right"), 1, len(grid) - 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.clip((np.log(np.maximum(w, 1e-12)) - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)
+        loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
+        return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
+
+
+def _probe_curve(ps: _CornerSearch, sharp: RateSummary, jp, t_sharp: dict, probe) -> _BlendCurve:
+    """The curve measured around the worst corner: a few loops of the worst pass, solved at each
+    of ``PROBE_WIDTHS``; the median of its corners' ratios."""
+    T = ps.loop_time
+    worst = sharp.pass_index
+    pj_w = next(p for p in jp.passes if p.index == worst)
+    g_w = ps.geoms[worst]
+    u0 = float(np.clip(sharp.u - PROBE_LOOPS / 2, 0.0, max(0.0, g_w.loops - PROBE_LOOPS)))
+    u1 = min(float(g_w.loops), u0 + PROBE_LOOPS)
+    q_w = ps.quarters[worst]
+    inside = (q_w / 4.0 > u0 + 0.5) & (q_w / 4.0 < u1 - 0.5)
+    t0 = t_sharp[worst][inside]
+    over = t0 > T
+    grid, ratio = [0.0], [1.0]
+    for w in PROBE_WIDTHS:
+        u, q = probe(replace(g_w, corner=w), pj_w, u0, u1)
+        r = max_uniform_rate(pass_spline(u, q), ps.limits)
+        t_w = corner_loop_times(u, r, ps.kind, g_w.loops, ps.reach)[1][inside]
+        grid.append(w)
+        ratio.append(float(np.quantile(t_w[over] / t0[over], PROBE_QUANTILE)) if np.any(over) else 1.0)
+    return _BlendCurve(np.array(grid), np.minimum.accumulate(np.array(ratio)))
+
+
+def _corrections(d: dict, t_now: dict, t_prev: dict, stuck: dict, curve: _BlendCurve, T: float,
+                 t_aim: float) -> set:
+    """Widen the corners that do not hold yet (in ``d``); returns the passes changed. A corner
+    whose last two widenings gave nothing back is left as it is (``stuck`` counts them)."""
+    changed = set()
+    for i, t in t_now.items():
+        if i in t_prev:
+            same = (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
+            stuck[i] = np.where(same, stuck[i] + 1, 0)
+        fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & (stuck[i] < 2)
+        if np.any(fail):
+            # (a corrected corner aims lower still: one more solve should do)
+            want = curve.width_for(curve.ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
+            d[i] = np.where(fail, np.minimum(np.maximum(want, d[i] * 1.1), MAX_CORNER), d[i])
+            changed.add(i)
+    return changed
+
+
+def _automatic(R: float, T: float, tp, jp, d: dict, rate: RateSummary, sharp: RateSummary, t_sharp: dict,
+               rounds: list):
+    """``(toolpath, joint_path, CornerRounding)`` of the automatic search."""
+    at = np.concatenate([d[i] for i in sorted(d)])
+    d_max, d_min = float(at.max()), float(at.min())
+    mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
+    log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp "
+             "one", corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
+    return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
+                                  corner_radius(R, d_min), float(np.mean(np.concatenate(
+                                      [t_sharp[i] <= T for i in sorted(t_sharp)]))))
+
+
 def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
     """The corner rounding of ``cell`` and the toolpath and joint path built with it.
 
@@ -185,137 +324,47 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
 
     Returns ``(toolpath, joint_path, CornerRounding)``.
     """
+    preset = _preset_corners(cell, solve, limits)
+    if preset is not None:
+        return preset
     R, T = cell.pattern.R, cell.process.loop_time
-
-    def rate_of(jp):
-        return rate_summary(jp, limits, T)
-
-    if cell.pattern.type == "trochoid":
-        tp, jp = solve(0.0)
-        return tp, jp, CornerRounding("none (the trochoid has no corners)", 0.0, 0.0)
-    if cell.pattern.corner_radius is not None:
-        d = corner_halfwidth(cell.pattern.corner_radius, R)
-        tp, jp = solve(d)
-        rate = rate_of(jp)
-        if d == 0:
-            mode = ("sharp (from the cell)" if rate.holds else
-                    f"sharp (from the cell): the robot cannot hold the rate at the reversals, the timing slows "
-                    f"there; sharp corners hold from a loop time of {rate.min_feasible_loop_time_s:.3f} s")
-            return tp, jp, CornerRounding(mode, 0.0, 0.0, rate, rate)
-        return tp, jp, CornerRounding("from the cell", corner_radius(R, d), d, rate)
-
     tp, jp = solve(0.0)
-    kind, spl = cell.pattern.type, cell.pattern.samples_per_loop
-    reach = MAX_CORNER + 2.0 / spl
+    spl = cell.pattern.samples_per_loop
     t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
     geoms = {g.index: g for g in tp.geometries}
-    quarters = {i: corner_quarters(kind, g.loops) for i, g in geoms.items()}
-
-    def measure(jp_):
-        """The rate summary and, per pass, the corners' loop times [s], from one spline per pass."""
-        rates = pass_rates(jp_, limits)
-        times = {pj.index: corner_loop_times(pj.u, rates[pj.index], kind, geoms[pj.index].loops, reach)[1]
-                 for pj in jp_.passes}
-        return rate_summary(jp_, limits, T, rates), times
-
-    rate, t_sharp = measure(jp)
-    sharp = rate
-
-    def widths_of(d):  # per pass, per quarter loop, from the corners' half-widths
-        out = []
-        for i in sorted(geoms):
-            w = np.zeros(4 * geoms[i].loops + 1)
-            w[quarters[i]] = d[i] if i in d else 0.0
-            out.append(w)
-        return out
+    ps = _CornerSearch(geoms, {i: corner_quarters(cell.pattern.type, g.loops) for i, g in geoms.items()},
+                 cell.pattern.type, MAX_CORNER + 2.0 / spl, limits, T)
+    sharp, t_sharp = ps.measure(jp)
 
     # a corner that holds sharp still gets the blend of one sample: the sampled joints round it that
     # much anyway, and the toolpath between samples is then the curve they follow
     # (not at the pass's first and last sample, where the approach and the retract meet it)
     d_floor = {i: np.where((q > 0) & (q < 4 * geoms[i].loops), min(1.0 / spl, MAX_CORNER), 0.0)
-               for i, q in quarters.items()}
-
-    def result(tp, jp, d, rate, rounds):
-        at = np.concatenate([d[i] for i in sorted(d)])
-        d_max, d_min = float(at.max()), float(at.min())
-        mode = "automatic" if rate.holds else "automatic: no rounding holds the rate, the one closest to it"
-        log.info("corner rounding per corner %.2f..%.2f mm (blend %.4f..%.4f loop), %s pass solves after the sharp "
-                 "one", corner_radius(R, d_min) * 1e3, corner_radius(R, d_max) * 1e3, d_min, d_max, rounds)
-        return tp, jp, CornerRounding(mode, corner_radius(R, d_max), d_max, rate, sharp, tuple(rounds), d_min,
-                                      corner_radius(R, d_min), float(np.mean(np.concatenate(
-                                          [t_sharp[i] <= T for i in sorted(t_sharp)]))))
+               for i, q in ps.quarters.items()}
 
     if sharp.holds:  # every corner: the blend of one sample
         d = {i: d_floor[i] for i in geoms}
-        tp, jp = solve(widths_of(d), previous=(tp, jp))
-        return result(tp, jp, d, rate_of(jp), [len(geoms)])
+        tp, jp = solve(ps.widths(d), previous=(tp, jp))
+        return _automatic(R, T, tp, jp, d, rate_summary(jp, limits, T), sharp, t_sharp, [len(geoms)])
     # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
-    # when sharp: measured around the worst corner (a few loops of the worst pass, solved at each
-    # of PROBE_WIDTHS; the median of its corners' ratios)
-    worst = sharp.pass_index
-    pj_w = next(p for p in jp.passes if p.index == worst)
-    g_w = geoms[worst]
-    u0 = float(np.clip(sharp.u - PROBE_LOOPS / 2, 0.0, max(0.0, g_w.loops - PROBE_LOOPS)))
-    u1 = min(float(g_w.loops), u0 + PROBE_LOOPS)
-    q_w = quarters[worst]
-    inside = (q_w / 4.0 > u0 + 0.5) & (q_w / 4.0 < u1 - 0.5)
-    t0 = t_sharp[worst][inside]
-    over = t0 > T
-    grid, ratio = [0.0], [1.0]
-    for w in PROBE_WIDTHS:
-        u, q = probe(replace(g_w, corner=w), pj_w, u0, u1)
-        r = max_uniform_rate(pass_spline(u, q), limits)
-        t_w = corner_loop_times(u, r, kind, g_w.loops, reach)[1][inside]
-        grid.append(w)
-        ratio.append(float(np.quantile(t_w[over] / t0[over], PROBE_QUANTILE)) if np.any(over) else 1.0)
-    grid, ratio = np.array(grid), np.minimum.accumulate(np.array(ratio))
-    lg, lr = np.log(np.maximum(grid, 1e-12)), np.log(ratio)
-
-    def width_for(r):
-        """The smallest half-width [loops] whose ratio on the curve is at most ``r`` (the cap if none);
-        log-log between the probes, linear from sharp to the first."""
-        r = np.asarray(r, dtype=float)
-        k = np.clip(np.searchsorted(-ratio, -r, side="left"), 1, len(grid) - 1)  # first grid ratio <= r
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.where(ratio[k] < ratio[k - 1], (lr[k - 1] - np.log(r)) / (lr[k - 1] - lr[k]), 1.0)
-            lin = np.where(ratio[k] < ratio[k - 1], (ratio[k - 1] - r) / (ratio[k - 1] - ratio[k]), 1.0)
-        f = np.clip(f, 0.0, 1.0)
-        out = np.where(k == 1, grid[1] * np.clip(lin, 0.0, 1.0), np.exp(lg[k - 1] + f * (lg[k] - lg[k - 1])))
-        return np.where(r <= ratio[-1], MAX_CORNER, np.where(r >= 1.0, 0.0, out))
-
-    def ratio_at(w):
-        w = np.asarray(w, dtype=float)
-        k = np.clip(np.searchsorted(grid, w, side="right"), 1, len(grid) - 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.clip((np.log(np.maximum(w, 1e-12)) - lg[k - 1]) / (lg[k] - lg[k - 1]), 0.0, 1.0)
-        loglog = np.exp(lr[k - 1] + f * (lr[k] - lr[k - 1]))
-        return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
-
+    # when sharp: measured around the worst corner
+    curve = _probe_curve(ps, sharp, jp, t_sharp, probe)
     with np.errstate(divide="ignore"):
-        d = {i: np.where(t > T, np.maximum(width_for(t_aim / t), d_floor[i]), d_floor[i]) for i, t in t_sharp.items()}
-    tp, jp = solve(widths_of(d), previous=(tp, jp))
-    rate, t_now = measure(jp)
+        d = {i: np.where(t > T, np.maximum(curve.width_for(t_aim / t), d_floor[i]), d_floor[i])
+             for i, t in t_sharp.items()}
+    tp, jp = solve(ps.widths(d), previous=(tp, jp))
+    rate, t_now = ps.measure(jp)
     rounds = [len(geoms)]
-    t_prev = {}
+    t_prev: dict = {}
     stuck = {i: np.zeros(len(t), int) for i, t in t_sharp.items()}
     for _ in range(max_rounds):
-        changed = set()
-        for i, t in t_now.items():
-            if i in t_prev:  # a corner whose last two widenings gave nothing back is left as it is
-                same = (t > T * (1.0 + 1e-9)) & (t >= t_prev[i] * (1.0 - CORNER_SLACK / 10))
-                stuck[i] = np.where(same, stuck[i] + 1, 0)
-            fail = (t > T * (1.0 + 1e-9)) & (d[i] < MAX_CORNER) & (stuck[i] < 2)
-            if np.any(fail):
-                # (a corrected corner aims lower still: one more solve should do)
-                want = width_for(ratio_at(d[i]) * (t_aim - 2 * CORNER_SLACK * T) / np.maximum(t, 1e-12))
-                d[i] = np.where(fail, np.minimum(np.maximum(want, d[i] * 1.1), MAX_CORNER), d[i])
-                changed.add(i)
+        changed = _corrections(d, t_now, t_prev, stuck, curve, T, t_aim)
         t_prev = t_now
         log.debug("corner rounding: %d corners over the loop time (worst %.4f s)",
-                 sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
+                  sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
         if not changed:
             break
-        tp, jp = solve(widths_of(d), only=changed, previous=(tp, jp))
-        rate, t_now = measure(jp)
+        tp, jp = solve(ps.widths(d), only=changed, previous=(tp, jp))
+        rate, t_now = ps.measure(jp)
         rounds.append(len(changed))
-    return result(tp, jp, d, rate, rounds)
+    return _automatic(R, T, tp, jp, d, rate, sharp, t_sharp, rounds)

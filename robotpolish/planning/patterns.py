@@ -1,4 +1,4 @@
-"""Elementary polishing patterns (paper §2–4, with the slips corrected in DESIGN §2).
+"""Elementary polishing patterns (paper §2–4, with the slips corrected in docs/design.md §2).
 
 ``u`` is the pattern parameter: one loop per unit of ``u``; the toolpath is sampled so that ``u``
 is proportional to time. ``U1`` runs along the carrier in the pattern plane, ``U2`` along the tool
@@ -170,7 +170,7 @@ def periodic_covering(kind: str, v, R: float, a: float, corner: float = 0.0, n: 
     """Steady-state density of ``U1 mod a`` over many loops [1/m], normalised on ``[0, a)``.
 
     Over many loops the covering along the carrier is the periodic sum of the single-loop
-    density with period ``a``; it is not automatically uniform (DESIGN §2), so it is computed here
+    density with period ``a``; it is not automatically uniform (docs/design.md §2), so it is computed here
     from ``n`` time-uniform samples of one loop.
     """
     u = (np.arange(n) + 0.5) / n

@@ -1,4 +1,4 @@
-"""Toolpath: the pattern composed onto each carrier pass (DESIGN §2–3).
+"""Toolpath: the pattern composed onto each carrier pass (docs/design.md §2–3).
 
 A :class:`Toolpath` is a tuple of :class:`Pass` values, each holding, at uniform steps of the
 pattern parameter ``u``, the tool centre point and the unit tool axis in the world frame.
@@ -95,7 +95,7 @@ class PassGeometry:
     exporters that fit their own curves, such as the 840D POLY blocks).
 
     ``s(u) = s0 + U1(u) * pitch / a`` along the carrier (eq. 3 with arc length), and
-    ``TCP = C + (r - d0) n + U2 V`` (DESIGN §3).
+    ``TCP = C + (r - d0) n + U2 V`` (docs/design.md §3).
     """
 
     index: int
@@ -156,6 +156,7 @@ def raw_carriers(cell: Cell, surface: Surface):
             raise CellError("no raster pass fits on the surface", cell.path, "carrier")
         return [(r, r.normals) for r in raws]
     reader = read_points_csv if c.type == "points" else read_cldata
+    assert c.file is not None  # an imported carrier names its file (the parser says so)
     raws = reader(c.file, cell.length_scale)
     out = []
     for k, r in enumerate(raws):

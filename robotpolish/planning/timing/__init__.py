@@ -1,4 +1,4 @@
-"""Timing: joint paths to a timed joint trajectory at ``u`` proportional to time (DESIGN §4).
+"""Timing: joint paths to a timed joint trajectory at ``u`` proportional to time (docs/design.md §4).
 
 The paper's optimisation needs ``du/dt = 1/loop_time`` while polishing. This package makes that
 happen within the joints' velocity and acceleration limits:

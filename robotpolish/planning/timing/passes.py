@@ -210,6 +210,65 @@ def _join(x: np.ndarray, rate: float, pieces: list[tuple[int, int, WindowLaw]]) 
     return TimeLaw.from_knots(s_all[keep], sd_all[keep])
 
 
+class _Windows:
+    """The TOPP-RA windows of one pass (see :func:`time_pass`), each solved once."""
+
+    def __init__(self, spline, limits: JointLimits, rate: float, bad: np.ndarray, entry: str, density0: int,
+                 safety: float):
+        self.spline, self.limits, self.rate, self.bad, self.entry = spline, limits, rate, bad, entry
+        self.density0, self.safety = density0, safety
+        self.n_int = len(spline.x) - 1
+        self.cache: dict[tuple[int, int], WindowLaw | None] = {}
+
+    def solve(self, a: int, b: int) -> WindowLaw | None:
+        """TOPP-RA on intervals [a, b): the window's law, or None (widen the window)."""
+        if (a, b) in self.cache:
+            return self.cache[(a, b)]
+        x, rate, bad, entry, n_int = self.spline.x, self.rate, self.bad, self.entry, self.n_int
+        # at a pass end the rate is kept where feasible (entry "rate"), else the pass end is at rest
+        sd0 = rate if (a > 0 or (entry == "rate" and not bad[0])) else 0.0
+        sd1 = rate if (b < n_int or (entry == "rate" and not bad[-1])) else 0.0
+        dens = np.full(b - a, self.density0)
+        args = (self.spline, x[a], x[b], rate, self.limits)
+        res = toppra_window(*args, sd0, sd1, dens, self.safety)
+        if res is None and b == n_int and sd1 > 0:
+            sd1 = 0.0
+            res = toppra_window(*args, sd0, sd1, dens, self.safety)
+        if isinstance(res, float) and a == 0:
+            # the pass start cannot be at the rate: start as fast as is controllable
+            res = toppra_window(*args, res * (1 - 1e-9), sd1, dens, self.safety)
+        win = res if isinstance(res, WindowLaw) else None
+        self.cache[(a, b)] = win
+        return win
+
+    def pieces(self, margin: int, index: int) -> list[tuple[int, int, WindowLaw]]:
+        """``(a, b, law)`` of every window, widened (margin doubled) until each is solved.
+
+        Raises:
+            CheckFailed: no law even for the whole pass.
+        """
+        x = self.spline.x
+        while True:
+            pieces: list[tuple[int, int, WindowLaw]] = []
+            failed = None
+            for a, b in window_ranges(self.bad, margin):
+                win = self.solve(a, b)
+                if win is None:
+                    failed = (a, b)
+                    break
+                pieces.append((a, b, win))
+            if failed is None:
+                return pieces
+            if failed == (0, self.n_int):
+                raise CheckFailed(
+                    f"timing: TOPP-RA found no parametrisation for pass {index} "
+                    f"(u {x[0]:.4g} to {x[-1]:.4g}) within the joint limits",
+                    report={"pass": index},
+                )
+            logger.debug("pass %d: widening TOPP-RA window %s (margin %d)", index, failed, margin)
+            margin *= 2
+
+
 def time_pass(
     pj: PassJoints,
     limits: JointLimits,
@@ -254,7 +313,6 @@ def time_pass(
     uni = max_uniform_rate(spline, limits)
     rate = 1.0 / loop_time
     x = spline.x
-    n_int = len(x) - 1
     warning = None
     if not uni.allows(loop_time):
         warning = TimingWarning(pj.index, loop_time, uni.min_feasible_loop_time_s, uni.joint, uni.u, uni.kind)
@@ -269,48 +327,8 @@ def time_pass(
         law = TimeLaw.constant(x[0], x[-1], rate)
         return TimedPass(pj.index, loop_time, spline, law, uni, True, (), 0, (), warning, max_ratio)
 
-    density0 = max(int(gridpoints_per_interval), 1)
-    cache: dict[tuple[int, int], WindowLaw | None] = {}
-
-    def solve(a: int, b: int) -> WindowLaw | None:
-        """TOPP-RA on intervals [a, b): the window's law, or None (widen the window)."""
-        if (a, b) in cache:
-            return cache[(a, b)]
-        # at a pass end the rate is kept where feasible (entry "rate"), else the pass end is at rest
-        sd0 = rate if (a > 0 or (entry == "rate" and not bad[0])) else 0.0
-        sd1 = rate if (b < n_int or (entry == "rate" and not bad[-1])) else 0.0
-        dens = np.full(b - a, density0)
-        res = toppra_window(spline, x[a], x[b], rate, limits, sd0, sd1, dens, safety)
-        if res is None and b == n_int and sd1 > 0:
-            sd1 = 0.0
-            res = toppra_window(spline, x[a], x[b], rate, limits, sd0, sd1, dens, safety)
-        if isinstance(res, float) and a == 0:
-            # the pass start cannot be at the rate: start as fast as is controllable
-            res = toppra_window(spline, x[a], x[b], rate, limits, res * (1 - 1e-9), sd1, dens, safety)
-        win = res if isinstance(res, WindowLaw) else None
-        cache[(a, b)] = win
-        return win
-
-    margin = max(int(window_margin), 1)
-    while True:
-        pieces: list[tuple[int, int, WindowLaw]] = []
-        failed = None
-        for a, b in window_ranges(bad, margin):
-            win = solve(a, b)
-            if win is None:
-                failed = (a, b)
-                break
-            pieces.append((a, b, win))
-        if failed is None:
-            break
-        if failed == (0, n_int):
-            raise CheckFailed(
-                f"timing: TOPP-RA found no parametrisation for pass {pj.index} "
-                f"(u {x[0]:.4g} to {x[-1]:.4g}) within the joint limits",
-                report={"pass": pj.index},
-            )
-        logger.debug("pass %d: widening TOPP-RA window %s (margin %d)", pj.index, failed, margin)
-        margin *= 2
+    windows = _Windows(spline, limits, rate, bad, entry, max(int(gridpoints_per_interval), 1), safety)
+    pieces = windows.pieces(max(int(window_margin), 1), pj.index)
     n_grid = sum(len(win.grid) for _, _, win in pieces)
     excess = max(win.excess for _, _, win in pieces)
 

@@ -126,7 +126,7 @@ def window_ranges(bad: np.ndarray, margin: int) -> list[list[int]]:
 
 @functools.cache
 def _window_path_class() -> type:
-    class WindowPath(toppra().interpolator.AbstractGeometricPath):
+    class WindowPath(toppra().interpolator.AbstractGeometricPath):  # type: ignore[misc]  # toppra's, on first use
         """A toppra geometric path: the pass spline restricted to [s0, s1] (same curve)."""
 
         def __init__(self, spline: CubicSpline, s0: float, s1: float):
@@ -163,7 +163,7 @@ def _window_path_class() -> type:
 
 @functools.cache
 def _path_speed_cap_class() -> type:
-    class PathSpeedCap(toppra().constraint.LinearConstraint):
+    class PathSpeedCap(toppra().constraint.LinearConstraint):  # type: ignore[misc]  # toppra's, on first use
         """toppra constraint ``sd <= rate``, i.e. ``x = sd^2 <= rate^2`` at every gridpoint."""
 
         def __init__(self, rate: float):
