@@ -5,6 +5,7 @@ import pytest
 from conftest import CELLS
 
 from robotpolish.cell.parse import load_cell
+from robotpolish.errors import CellError
 from robotpolish.model.surfaces import CarrierPoints
 from robotpolish.planning.carrier import read_cldata, read_points_csv, smooth
 from robotpolish.planning.toolpath import build_toolpath, pass_geometries
@@ -128,6 +129,29 @@ def test_points_csv_and_apt_import(tmp_path, cell_file):
         tp = build_toolpath(load_cell(cell_file({"carrier": carrier})))
         assert len(tp.passes) == 2
         np.testing.assert_allclose(tp.passes[0].positions[:, 2] - 0.2, 0.0158, atol=1e-12)
+
+
+def test_a_pass_column_and_pass_comments_split_the_imported_passes(tmp_path):
+    csv = tmp_path / "p.csv"
+    csv.write_text("pass,x,y,z,i,j,k\n" + "".join(f"{p},{x},0,0,0,0,1\n" for p in (0, 1) for x in (0, 10, 20))
+                   + "# a comment\n")
+    got = read_points_csv(csv, 1e-3)
+    assert [len(c.points) for c in got] == [3, 3]
+    np.testing.assert_allclose(got[1].points[:, 0], [0.0, 0.01, 0.02])
+    cls = tmp_path / "c.cls"
+    cls.write_text("$$ PASS 1\nGOTO/0,0,0,0,0,1\nGOTO/10,0,0,0,0,1\n$$ PASS 2\nGOTO/0,5,0,$\n0,0,1\n"
+                   "GOTO/10,5,0,0,0,1\n")
+    got = read_cldata(cls, 1e-3)
+    assert [len(c.points) for c in got] == [2, 2] and got[1].points[0, 1] == pytest.approx(0.005)
+    # an error names the record's first line (a continued record: where it starts)
+    cls.write_text("GOTO/0,0,0,0,0,1\nGOTO/1,$\nx,0,0,0,1\n")
+    with pytest.raises(CellError, match="malformed GOTO") as err:
+        read_cldata(cls, 1e-3)
+    assert err.value.line == 2
+    csv.write_text("x,y,z,i,j,k\n0,0,0,0,0,1\n0,0,0,0,1\n")
+    with pytest.raises(CellError, match="expected 6 values") as err:
+        read_points_csv(csv, 1e-3)
+    assert err.value.line == 3
 
 
 def test_pass_geometry_matches_samples():
