@@ -103,13 +103,14 @@ def _line_bounds(comp, step: int, K: int):
 
 def _stencil_nodes(comp, grp, slope, m_off, K: int, step_maj: int, step_min: int, base, P, V, r: float, lim: float,
                    chunk: int, block: int = 131072):
-    """The general stencil of :func:`contact_map`, node by node: for each chunk of ``chunk`` samples of
-    ``grp`` (their row shifts ``slope`` per stencil row ``m_off``, ``2K+1`` nodes per row along the
-    flat padded index step ``step_min``, rows along ``step_maj``, anchored at the flat padded nodes
-    ``base`` of all samples), the hits ``ρ² < r²``, ``|z| < lim`` [m] against the TCPs ``P`` and
-    axes ``V``: yields ``(samples (n,), flat padded node, row of the sample in the chunk, z [m], ρ² [m²],
-    samples whose footprint reaches the stencil's edge)``, the hits of each sample one after the other
-    (stencil row by stencil row, node by node along it).
+    """The general stencil of :func:`~robotpolish.analysis.contact.contact_map`, node by node: for
+    each chunk of ``chunk`` samples of ``grp`` (their row shifts ``slope`` per stencil row
+    ``m_off``, ``2K+1`` nodes per row along the flat padded index step ``step_min``, rows along
+    ``step_maj``, anchored at the flat padded nodes ``base`` of all samples), the hits
+    ``ρ² < r²``, ``|z| < lim`` [m] against the TCPs ``P`` and axes ``V``: yields ``(samples (n,),
+    flat padded node, row of the sample in the chunk, z [m], ρ² [m²], samples whose footprint
+    reaches the stencil's edge)``, the hits of each sample one after the other (stencil row by
+    stencil row, node by node along it).
 
     Not every node of a stencil row is evaluated: its nodes ``X_k = X_0 + k T + e_k`` with
     ``|e_k| <= E`` (:func:`_line_bounds`) are at least ``ρ(X_0 + k T) - E`` from the tool axis (the

@@ -73,7 +73,7 @@ class RowStencil:
     """One group of samples through :func:`_stencil_rows`.
 
     Attributes:
-        grid: the surface grid; rowgrid: its straight node lines (:func:`_row_lines`).
+        grid: the surface grid; rowgrid: its straight node lines (:func:`~robotpolish.analysis.grid._row_lines`).
         use_b: the stencil rows are numbered along ``b`` (the grid direction closest to the axes).
         grp: (n,) the samples (indices into :class:`Footprint`'s arrays).
         slope: (n,) each sample's row shift per stencil row.
@@ -405,9 +405,9 @@ def _row_wear(c: _Rows, ch: _Chunk, c1, area) -> None:
 
 
 def _stencil_rows(st: RowStencil, fp: Footprint, acc) -> int:
-    """The stencil of :func:`contact_map` on a grid of straight node lines (:func:`_row_lines`: a
-    plane, a cylinder along its axis): the same nodes, hits and weights as the general loop, without
-    visiting the nodes that cannot touch.
+    """The stencil of :func:`~robotpolish.analysis.contact.contact_map` on a grid of straight node
+    lines (:func:`~robotpolish.analysis.grid._row_lines`: a plane, a cylinder along its axis): the
+    same nodes, hits and weights as the general loop, without visiting the nodes that cannot touch.
 
     Each stencil row lies on one line, ``m`` lines from the anchor's along the major axis, so its
     node ``j`` is at ``D + C(m) N + S(m) T + (shift + j) step`` from the TCP (``D``: the stencil's
