@@ -9,6 +9,7 @@ import numpy as np
 
 from robotpolish.analysis import Advice, Analysis
 from robotpolish.checks import Verification
+from robotpolish.checks.collision import CollisionDetails
 from robotpolish.outputs.programs import ProgramCheck
 from robotpolish.planning.motion import Motion
 
@@ -188,7 +189,9 @@ def markers(motion: Motion, verification: Verification | None) -> list[tuple[np.
             where = cm.tool_world[:3, 3] if cm.in_hand else p.positions[i]
             out.append((where, f"unreachable pass {r['pass']} waypoint {i}: {r['reason']}"))
     if verification is not None and not verification["collision"].ok:
-        first = verification["collision"].details.get("first") or {}
+        details = verification["collision"].details
+        assert isinstance(details, CollisionDetails)
+        first = details.first or {}
         t = first.get("time_s")
         if t is not None:
             traj = motion.trajectory

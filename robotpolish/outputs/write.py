@@ -117,7 +117,7 @@ class _Writer:
         if self.view is not None and not self.view_written and "verification" in self.values:
             verification = self.values["verification"]
             collision = verification["collision"]
-            if not collision.ok and collision.details.get("first"):  # a collision to mark
+            if not collision.ok and collision.details.first:  # a collision to mark
                 self.view, self.seconds["view"] = timed(view_page, self.motion, verification, self.values["scene"])
             (self.tmp / "view.html").write_text(self.view, encoding="utf-8")
             self.view_written = True
