@@ -236,8 +236,12 @@ def via_points(motion: Motion, segment: Segment | str):
     if ends is None:
         return None, None, 0
     qa, qb = ends
-    lo, hi = cm.robot.lower, cm.robot.upper
-    s = np.linspace(0.0, 1.0, VIA_SAMPLES)[:, None]
+    return _clearest_vias(cm, qa, qb, _via_candidates(qa, qb))
+
+
+def _via_candidates(qa: np.ndarray, qb: np.ndarray) -> list[list[np.ndarray]]:
+    """The via point candidates of the move ``qa`` -> ``qb`` [rad], in the order tried (see
+    :func:`via_points`)."""
     candidates = []
     for j in VIA_JOINTS:  # one via point: the middle of the move with one joint moved
         for step in VIA_STEPS:
@@ -258,7 +262,16 @@ def via_points(motion: Motion, segment: Segment | str):
         v = qa + f * (qb - qa) + rng.normal(0.0, 0.6, len(qa))
         w = v + (qb - qa) * rng.uniform(0.1, 0.4) + rng.normal(0.0, 0.3, len(qa))
         candidates.append([v] if rng.uniform() < 0.5 else [v, w])
-    best, tried = (None, -np.inf), 0
+    return candidates
+
+
+def _clearest_vias(cm: CellModel, qa: np.ndarray, qb: np.ndarray, candidates):
+    """The candidate within the joint limits whose straight joint pieces are clearest of
+    everything (none in collision): ``(vias, clearance [m], tried)``, or ``(None, None, tried)``."""
+    lo, hi = cm.robot.lower, cm.robot.upper
+    s = np.linspace(0.0, 1.0, VIA_SAMPLES)[:, None]
+    best: tuple[list | None, float] = (None, -np.inf)
+    tried = 0
     for vias in candidates:
         if any(np.any(v < lo) or np.any(v > hi) for v in vias):
             continue
@@ -316,9 +329,24 @@ def screen_motion(motion: Motion) -> dict:
         ``where_problem`` (its segment), ``seconds``.
     """
     t0 = time.perf_counter()
-    cm, jp, tr = motion.cell_model, motion.joint_path, motion.trajectory
+    cm = motion.cell_model
+    best, first = _screen_passes(cm, motion.joint_path)
+    best, first, plunge, plunge_where = _screen_links(motion, best, first)
+    bad_pass, kind, where = first
+    ok = best[0] > SCREEN_CLEARANCE and plunge <= SCREEN_PLUNGE
+    return {"ok": bool(ok), "min_clearance_mm": 1e3 * best[0] if np.isfinite(best[0]) else None,
+            "pair": cm.describe_pair(best[1]) if best[1] >= 0 else "", "where": best[2],
+            "max_plunge_mm": 1e3 * plunge, "plunge_where": plunge_where,
+            "pass": None if ok else bad_pass, "problem": None if ok else kind,
+            "where_problem": None if ok else where,
+            "seconds": time.perf_counter() - t0}
+
+
+def _screen_passes(cm: CellModel, jp: JointPath) -> tuple[tuple[float, int, str], tuple]:
+    """The smallest clearance at up to ``SCREEN_PASS_SAMPLES`` waypoints of each pass, ``(clearance
+    [m], pair, where)``, and the first problem, ``(pass, kind, where)`` (Nones without one)."""
     best = (np.inf, -1, "")
-    bad_pass, kind, where = None, None, None
+    first: tuple = (None, None, None)
     for pj in jp.passes:
         step = max(1, len(pj.q) // SCREEN_PASS_SAMPLES)
         rows = np.unique(np.r_[np.arange(0, len(pj.q), step), len(pj.q) - 1])
@@ -326,11 +354,19 @@ def screen_motion(motion: Motion) -> dict:
         k = int(np.argmin(c))
         if c[k] < best[0]:
             best = (float(c[k]), int(w[k]), f"pass {pj.index}")
-        if c[k] <= SCREEN_CLEARANCE and bad_pass is None:
-            bad_pass, kind, where = pj.index, "clearance", f"pass {pj.index}"
+        if c[k] <= SCREEN_CLEARANCE and first[0] is None:
+            first = (pj.index, "clearance", f"pass {pj.index}")
+    return best, first
+
+
+def _screen_links(motion: Motion, best: tuple, first: tuple) -> tuple:
+    """:func:`_screen_passes`'s ``best`` and ``first`` with the link moves screened too (collisions
+    at up to ``SCREEN_LINK_SAMPLES`` exported samples; the abrasive's plunge beyond the nominal
+    penetration in the moves leaving and entering a pass); and the largest plunge [m] and where."""
+    cm, tr = motion.cell_model, motion.trajectory
     nominal = motion.cell.tool.penetration
     plunge, plunge_where = 0.0, ""
-    n = len(jp.passes)
+    n = len(motion.joint_path.passes)
     for seg in motion.program.segments:
         if seg.kind != "link":
             continue
@@ -345,25 +381,18 @@ def screen_motion(motion: Motion) -> dict:
             k = int(np.argmin(c))
             if c[k] < best[0]:
                 best = (float(c[k]), int(w[k]), seg.label)
-            if bad_pass is None:
-                bad_pass, kind, where = _pass_of(seg.segment, n), "clearance", seg.label
+            if first[0] is None:
+                first = (_pass_of(seg.segment, n), "clearance", seg.label)
                 best = min(best, (min(float(c[k]), 0.0), int(w[k]), seg.label))
         if not seg.segment.touches_pass:  # only the moves leaving or entering a pass start at the part
             continue
-        touch = np.flatnonzero(cm.abrasive_distance(Q) <= 0.0)
-        for i in touch:
+        for i in np.flatnonzero(cm.abrasive_distance(Q) <= 0.0):
             ex = cm.process_interference(Q[i]) - nominal
             if ex > plunge:
                 plunge, plunge_where = float(ex), seg.label
-        if plunge > SCREEN_PLUNGE and bad_pass is None:
-            bad_pass, kind, where = _pass_of(seg.segment, n), "plunge", seg.label
-    ok = best[0] > SCREEN_CLEARANCE and plunge <= SCREEN_PLUNGE
-    return {"ok": bool(ok), "min_clearance_mm": 1e3 * best[0] if np.isfinite(best[0]) else None,
-            "pair": cm.describe_pair(best[1]) if best[1] >= 0 else "", "where": best[2],
-            "max_plunge_mm": 1e3 * plunge, "plunge_where": plunge_where,
-            "pass": None if ok else bad_pass, "problem": None if ok else kind,
-            "where_problem": None if ok else where,
-            "seconds": time.perf_counter() - t0}
+        if plunge > SCREEN_PLUNGE and first[0] is None:
+            first = (_pass_of(seg.segment, n), "plunge", seg.label)
+    return best, first, plunge, plunge_where
 
 
 def alternatives(motion: Motion, screen: dict):
@@ -382,7 +411,8 @@ def alternatives(motion: Motion, screen: dict):
     cell = motion.cell
     base = motion.ik_options or IKOptions()
     k = screen.get("pass")
-    starts, transits = [], []
+    starts: list[tuple[str, Cell | None, IKOptions | None]] = []
+    transits: list[tuple[str, Cell | None, IKOptions | None]] = []
     if k is not None:
         pj = next((p for p in motion.joint_path.passes if p.index == k), None)
         rows = [r for r in (pj.starts if pj is not None else ()) if r.get("how", "").startswith("search")]
