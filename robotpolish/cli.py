@@ -27,9 +27,10 @@ from robotpolish.outputs.folder import STOP_REQUESTED, check_output, output_dir,
 from robotpolish.pipeline import compare, load_cell, plan
 from robotpolish.planning.budget import WorkLimits, check_work
 from robotpolish.planning.toolpath import build_toolpath
-from robotpolish.runtime.executors import ForkingExecutor
+from robotpolish.runtime.executors import ForkingExecutor, make_executor
 from robotpolish.runtime.progress import stage_progress
-from robotpolish.studies.place import parse_region, place
+from robotpolish.studies.candidates import parse_region
+from robotpolish.studies.place import place
 from robotpolish.studies.sweep import parse_set, sweep
 
 
@@ -94,8 +95,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                     help="a cell key and its values, e.g. pattern.type=trochoid,spade; repeatable")
     sw.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output folder")
     for c in (pc, sw):
-        c.add_argument("--engine", choices=("auto", "ray", "serial"), default="auto",
-                       help="auto: Ray when installed (pip install -e '.[sweep]'), else serial")
+        c.add_argument("--engine", choices=("auto", "ray", "fork", "serial"), default="auto",
+                       help="auto: Ray when installed (pip install -e '.[sweep]'), else serial; fork: forked "
+                            "processes, one per core")
         c.add_argument("--address", metavar="ADDR", help="join this Ray cluster (default: start a local one)")
     sub.add_parser("robots", help="list the robot library", description="list the robot library")
     return p
@@ -213,8 +215,12 @@ def cmd_compare(args, command: str) -> int:
         check_output(args.output)
     base = _load(args)
     bar = stage_progress()
-    result = compare(base, executor=ForkingExecutor(), progress=bar, loop_times=args.loop_times,
-                     on_plan=lambda kind, p: (bar.close(), _say(f"compare: {kind} planned, checked and analysed")))
+
+    def planned(kind, p):
+        bar.close()
+        _say(f"compare: {kind} planned, checked and analysed")
+
+    result = compare(base, executor=ForkingExecutor(), progress=bar, loop_times=args.loop_times, on_plan=planned)
     print(f"cell {base.name}: {base.robot.model}, loop time {base.process.loop_time:g} s, same carrier and robot")
     print(result.table())
     for row in result.rows:
@@ -225,10 +231,20 @@ def cmd_compare(args, command: str) -> int:
     return 0
 
 
+def _workdir(args, out: Path) -> Path | None:
+    """Where a study's cell files wait while planned: beside the output folder on a Ray cluster
+    (which every node sees, as the output folder), else the system's temporary folder."""
+    return out.parent if args.address else None
+
+
 def cmd_place(args, command: str) -> int:
+    region = parse_region(args.region)
+    out = check_output(args.output)  # before the work, not after it
     carry = None if args.carry is None else [n for n in args.carry.split(",") if n.strip() and n != "none"]
-    r = place(args.cell, args.output, move=args.move, region=parse_region(args.region), carry=carry,
-              screen=args.screen, top=args.top, engine=args.engine, address=args.address, say=_say)
+    with make_executor(args.engine, args.address, _say) as executor:
+        r = place(args.cell, move=args.move, region=region, carry=carry, screen=args.screen,
+                  top=args.top, executor=executor, workdir=_workdir(args, out), say=_say)
+    r.write(out)
     c = r.counts
     print(f"place     {c['candidates']} candidates, {c['within_reach']} within reach, {c['screened']} screened, "
           f"{c['planned']} planned, {c['passed']} pass every check ({r.engine}; "
@@ -247,10 +263,13 @@ def cmd_place(args, command: str) -> int:
 
 
 def cmd_sweep(args, command: str) -> int:
-    r = sweep(args.cell, [parse_set(s) for s in args.sets], args.output, engine=args.engine, address=args.address,
-              say=_say)
+    sets = [parse_set(s) for s in args.sets]
+    out = check_output(args.output)  # before the work, not after it
+    with make_executor(args.engine, args.address, _say) as executor:
+        r = sweep(args.cell, sets, executor=executor, workdir=_workdir(args, out), say=_say)
+    r.write(out)
     print(r.table())
-    errors = [row for row in r.rows if row.get("error")]
+    errors = [row for row in r.rows_in(out) if row.get("error")]
     for row in errors:
         print(f"error     {row['variant']}: {row['error']}")
     print(f"sweep     {len(r.rows)} variants, {r.ok} pass every check, {len(errors)} could not be planned "

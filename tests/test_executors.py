@@ -1,16 +1,59 @@
-"""robotpolish.runtime.executors: forked and serial calls give the same values and errors; the task graph
-runs each task once its inputs exist."""
+"""robotpolish.runtime.executors: serial, forked and Ray calls give the same values and errors through
+one interface; the task graph runs each task once its inputs exist."""
 
+import concurrent.futures as cf
 import os
+import sys
 import time
 
 import numpy as np
 import pytest
 
-from robotpolish.errors import CellError
-from robotpolish.runtime.executors import BACKGROUND_NICE, ForkingExecutor, SerialExecutor, Task, can_fork, run_graph
+from robotpolish.errors import CellError, RobotpolishError
+from robotpolish.runtime import heavy
+from robotpolish.runtime.executors import (
+    BACKGROUND_NICE,
+    ForkingExecutor,
+    RayExecutor,
+    SerialExecutor,
+    Task,
+    can_fork,
+    make_executor,
+    map_unordered,
+    run_graph,
+)
 
-EXECUTORS = [SerialExecutor, ForkingExecutor]
+
+def _ray_installed() -> str | None:
+    """None when Ray imports, else why not."""
+    try:
+        heavy.ray()
+    except ImportError as exc:
+        return f"Ray is not installed (pip install -e '.[sweep]'): {exc}"
+    return None
+
+
+NO_RAY = _ray_installed()
+
+
+@pytest.fixture(scope="module")
+def ray_executor():
+    """One local Ray cluster (two CPUs) for this module's tests, shut down after them (the
+    workers cannot import this test module: its functions travel by value)."""
+    if NO_RAY:
+        pytest.skip(NO_RAY)
+    heavy.ray().cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    ex = RayExecutor(num_cpus=2)
+    yield ex
+    ex.shutdown()
+    assert not heavy.ray().is_initialized()
+
+
+@pytest.fixture(params=["serial", "fork", "ray"])
+def executor(request):
+    if request.param == "ray":
+        return request.getfixturevalue("ray_executor")
+    return SerialExecutor() if request.param == "serial" else ForkingExecutor()
 
 
 def _pid_and_sum(x):
@@ -21,21 +64,45 @@ def _fails(key):
     raise CellError("bad value", key=key)
 
 
+def _square_late(x):
+    time.sleep(0.3 if x == 0 else 0.0)
+    return x * x
+
+
 def _nested(executor):
     """A call that submits again from inside a child: it must run there, inline."""
     return os.getpid(), executor.submit(os.getpid).result()
 
 
-@pytest.mark.parametrize("make", EXECUTORS)
-def test_values_and_errors_cross_back(make):
-    ex = make()
-    pid, total = ex.submit(_pid_and_sum, np.arange(4)).result()
+def test_values_and_errors_cross_back(executor):
+    pid, total = executor.submit(_pid_and_sum, np.arange(4)).result()
     assert total == 6
-    forked = make is ForkingExecutor and can_fork()
-    assert (pid != os.getpid()) == forked
-    call = ex.submit(_fails, "process.loop_time")
+    elsewhere = executor.name == "ray" or (executor.name == "fork" and can_fork())
+    assert (pid != os.getpid()) == elsewhere
+    call = executor.submit(_fails, "process.loop_time")
     with pytest.raises(CellError, match="process.loop_time: bad value"):
         call.result()
+    assert isinstance(call.exception(), CellError)
+
+
+def test_every_executor_has_the_futures_interface(executor):
+    """``submit`` returns a concurrent.futures.Future; ``map`` keeps the order of its inputs, whatever
+    order the calls end in; ``workers`` says how many run at once."""
+    assert isinstance(executor, cf.Executor) and executor.workers >= 1
+    f = executor.submit(_square_late, 3)
+    assert isinstance(f, cf.Future) and f.result() == 9 and f.done()
+    assert list(executor.map(_square_late, range(5))) == [0, 1, 4, 9, 16]
+    got = dict(map_unordered(executor, _square_late, [(x,) for x in range(5)]))
+    assert got == {0: 0, 1: 1, 2: 4, 3: 9, 4: 16}
+
+
+@pytest.mark.skipif(not can_fork(), reason="no fork or one core: ForkingExecutor runs its calls here")
+def test_map_unordered_yields_as_calls_end_and_keeps_workers_busy():
+    """The slow first call ends last; at most ``workers`` children run at once."""
+    ex = ForkingExecutor()
+    order = [i for i, _ in map_unordered(ex, _square_late, [(x,) for x in range(4)])]
+    assert sorted(order) == [0, 1, 2, 3] and order[-1] == 0
+    assert ex.workers == os.cpu_count()
 
 
 def test_a_child_does_not_fork_again():
@@ -46,8 +113,39 @@ def test_a_child_does_not_fork_again():
     assert child != os.getpid() and grandchild == child
 
 
-@pytest.mark.parametrize("make", EXECUTORS)
-def test_graph_runs_tasks_after_what_they_need(make):
+@pytest.mark.skipif(not can_fork(), reason="no fork or one core here")
+def test_cancel_stops_a_forked_call_and_shutdown_refuses_more():
+    with ForkingExecutor() as ex:
+        f = ex.submit(time.sleep, 30)
+        t = time.perf_counter()
+        assert f.cancel() and f.cancelled()
+        assert time.perf_counter() - t < 5
+        with pytest.raises(cf.CancelledError):
+            f.result()
+    with pytest.raises(RuntimeError, match="after shutdown"):
+        ex.submit(os.getpid)
+
+
+def test_make_executor_names_and_refuses(monkeypatch):
+    said = []
+    assert make_executor("serial", say=said.append).name == "serial" and said == ["engine: serial, in this process"]
+    assert make_executor("fork").name == "fork"
+    with pytest.raises(RobotpolishError, match="expected auto, ray, fork or serial"):
+        make_executor("threads")
+    with pytest.raises(RobotpolishError, match="needs --engine ray or auto"):
+        make_executor("serial", address="10.0.0.1:6379")
+
+    def no_ray():
+        raise ImportError("No module named 'ray'")
+
+    monkeypatch.setattr(heavy, "ray", no_ray)
+    with pytest.raises(RobotpolishError, match="Ray is not installed"):
+        make_executor("ray")
+    said.clear()
+    assert make_executor("auto", say=said.append).name == "serial" and "serially" in said[0]
+
+
+def test_graph_runs_tasks_after_what_they_need(executor):
     order = []
     tasks = {
         "a": Task(lambda: 2),
@@ -55,11 +153,11 @@ def test_graph_runs_tasks_after_what_they_need(make):
         "c": Task(lambda a, b: a + b, ("a", "b")),
         "d": Task(lambda: 5),
     }
-    values = run_graph(tasks, make(), on_done=lambda n, v: order.append(n))
+    values = run_graph(tasks, executor, on_done=lambda n, v: order.append(n))
     assert values == {"a": 2, "b": 20, "c": 22, "d": 5}
     assert order.index("a") < order.index("b") < order.index("c")
     # a value already known is not computed again
-    values = run_graph(tasks, make(), done={"a": 3})
+    values = run_graph(tasks, executor, done={"a": 3})
     assert values["c"] == 33
 
 
@@ -78,7 +176,7 @@ def test_graph_refuses_a_task_nothing_feeds():
         run_graph({"b": Task(lambda a: a, ("a",))}, SerialExecutor())
 
 
-@pytest.mark.parametrize("make", EXECUTORS)
+@pytest.mark.parametrize("make", [SerialExecutor, ForkingExecutor])
 def test_a_background_task_runs_below_the_others_in_a_child(make):
     """``Task(background=True)``: its child process is niced by BACKGROUND_NICE, the others and this
     process keep their priority (a serial executor runs it here, unchanged)."""
@@ -88,3 +186,10 @@ def test_a_background_task_runs_below_the_others_in_a_child(make):
     forked = isinstance(ex, ForkingExecutor) and ex.workers > 1
     assert got == {"bg": min(here + BACKGROUND_NICE, 19) if forked else here, "fg": here}
     assert os.nice(0) == here
+
+
+def test_a_background_task_leaves_a_ray_worker_as_it_was(ray_executor):
+    """A Ray worker is no child of this process and serves later calls: it is not niced."""
+    before = ray_executor.submit(os.nice, 0).result()
+    got = run_graph({"bg": Task(lambda: os.nice(0), background=True)}, ray_executor)
+    assert got == {"bg": before}

@@ -11,8 +11,9 @@ from conftest import CELLS
 import robotpolish as rp
 from robotpolish.cli import main
 from robotpolish.errors import CellError
-from robotpolish.studies.place import parse_region, place
-from robotpolish.studies.sweep import cell_data
+from robotpolish.studies.candidates import parse_region
+from robotpolish.studies.place import place
+from robotpolish.studies.variants import cell_data
 
 OUT_OF_REACH = "cells/failing/out_of_reach.yaml"
 
@@ -66,15 +67,15 @@ def test_the_fixture_moves_with_the_part_and_nothing_in_reach_places_nothing(tmp
     """Moving the plate carries its fixture; a region out of reach ends after the geometric
     screen, with no placed.yaml."""
     out = tmp_path / "place"
-    r = place("cells/plate.yaml", out, region={"x": [2500.0], "y": [100.0], "yaw": [90.0]}, engine="serial")
+    r = place("cells/plate.yaml", region={"x": [2500.0], "y": [100.0], "yaw": [90.0]})
+    r.write(out)
     assert not r.ok and r.carried == ["fixture"] and r.counts["screened"] == 0
     assert r.rows[0]["why"] == "reach" and not (out / "placed.yaml").exists()
     c = yaml.safe_load((out / "candidates" / "c001.yaml").read_text())
     assert c["workpiece"]["pose"] == {"xyz": [2500.0, 100.0, 200.0], "rpy": [0.0, 0.0, 90.0]}
     fixture = c["obstacles"][0]["pose"]
     assert fixture["xyz"] == [2500.0, 100.0, 114.0] and math.isclose(fixture["rpy"][2], 90.0)
-    r = place("cells/plate.yaml", tmp_path / "robot", move="robot", region={"x": [-2500.0], "y": [0.0]},
-              engine="serial")
+    r = place("cells/plate.yaml", move="robot", region={"x": [-2500.0], "y": [0.0]})
     assert not r.ok and r.carried == [] and r.rows[0]["why"] == "reach"
 
 
@@ -99,7 +100,8 @@ def test_a_fixed_tool_out_of_reach_gets_a_placement_that_plans(far_tool, tmp_pat
     screen tests the tool's TCP against the robot's reach plus the part on the flange; placed.yaml
     plans and passes every check. Moving the robot moves robot.base."""
     out = tmp_path / "place"
-    r = place(far_tool, out, region={"x": [700.0, 2200.0], "y": [0.0], "yaw": [0.0, 90.0]}, top=1, engine="serial")
+    r = place(far_tool, region={"x": [700.0, 2200.0], "y": [0.0], "yaw": [0.0, 90.0]}, top=1)
+    r.write(out)
     assert r.ok and r.move == "tool" and r.carried == ["spindle_stand"], r.rows
     by = {(r_["x"], r_["yaw"]): r_ for r_ in r.rows}
     assert all(by[2200.0, yaw]["why"] == "reach" for yaw in (0.0, 90.0))
@@ -115,8 +117,8 @@ def test_a_fixed_tool_out_of_reach_gets_a_placement_that_plans(far_tool, tmp_pat
     assert placed["obstacles"][0]["pose"]["xyz"] == stand
     assert rp.plan(out / "placed.yaml").ok
     # the robot base instead: the same relative geometry has the same reach margin
-    r2 = place(far_tool, tmp_path / "robot", move="robot", region={"x": [0.0, 1500.0], "y": [0.0]}, top=1,
-               engine="serial")
+    r2 = place(far_tool, move="robot", region={"x": [0.0, 1500.0], "y": [0.0]}, top=1)
+    r2.write(tmp_path / "robot")
     assert r2.ok and r2.move == "robot" and r2.carried == []
     far, near = sorted(r2.rows, key=lambda r_: r_["x"])
     assert far["why"] == "reach" and near is r2.best
@@ -134,6 +136,6 @@ def test_a_pass_no_program_piece_holds_is_refused_before_the_search(tmp_path):
     assert "loop_time: 1.5" in cell.read_text()
     line = next(i for i, s in enumerate(cell.read_text().splitlines(), 1) if "loop_time: 1.5" in s)
     with pytest.raises(CellError, match="the longest pass") as err:
-        place(cell, tmp_path / "out")
+        place(cell).write(tmp_path / "out")
     assert err.value.key == "process.loop_time" and err.value.line == line
     assert not (tmp_path / "out").exists()

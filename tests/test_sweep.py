@@ -8,10 +8,11 @@ import pytest
 
 import robotpolish as rp
 from robotpolish.cli import main
-from robotpolish.errors import CellError, RobotpolishError
+from robotpolish.errors import CellError
 from robotpolish.runtime import heavy
-from robotpolish.runtime.executors import one_blas_thread
-from robotpolish.studies.sweep import parse_set, split_values, sweep, variant_yaml
+from robotpolish.runtime.executors import RayExecutor, one_blas_thread
+from robotpolish.studies.sweep import parse_set, split_values, sweep
+from robotpolish.studies.variants import cell_data, variant_yaml
 
 PLATE = "cells/plate.yaml"
 FIGURES = ("cycle_time_s", "min_feasible_loop_time_s", "wear_cv", "coverage_cv", "removal_cv",
@@ -42,14 +43,13 @@ def test_parse_set_and_values():
 
 def test_a_bad_value_is_named_before_anything_runs(tmp_path):
     with pytest.raises(CellError) as e:
-        sweep(PLATE, [("pattern.type", ["trochoid", "zigzag"])], tmp_path / "out", engine="serial")
+        sweep(PLATE, [("pattern.type", ["trochoid", "zigzag"])]).write(tmp_path / "out")
     assert "v002" in str(e.value) and e.value.key == "pattern.type"
     assert not (tmp_path / "out").exists()
 
 
 def test_variant_files_keep_their_files(tmp_path):
     """A variant of a mesh cell names its mesh by an absolute path: it plans from anywhere."""
-    from robotpolish.studies.sweep import cell_data
     data = cell_data("cells/knee.yaml")
     f = tmp_path / "v.yaml"
     f.write_text(variant_yaml(data, {"pattern.type": "spade"}, name="knee variant"))
@@ -64,8 +64,10 @@ def test_sweep_on_a_local_ray_cluster(tmp_path):
         pytest.skip(f"Ray is not installed (pip install -e '.[sweep]'): {exc}")
     said = []
     out = tmp_path / "sweep"
-    r = sweep(PLATE, [("carrier.passes", [1]), ("pattern.type", ["trochoid", "spade"]),
-                      ("process.loop_time", [0.5, 0.8]), ("pattern.a", [6, 4])], out, engine="ray", say=said.append)
+    with RayExecutor(say=said.append) as ray:
+        r = sweep(PLATE, [("carrier.passes", [1]), ("pattern.type", ["trochoid", "spade"]),
+                          ("process.loop_time", [0.5, 0.8]), ("pattern.a", [6, 4])], executor=ray)
+    r.write(out)
     assert r.engine == "ray" and r.workers >= 1
     assert any("local Ray cluster" in s for s in said)
     assert not heavy.ray().is_initialized()  # the cluster it started is shut down
@@ -90,8 +92,8 @@ def test_sweep_without_ray_runs_serially_and_says_so(tmp_path, monkeypatch, caps
         raise ImportError("No module named 'ray'")
 
     monkeypatch.setattr(heavy, "ray", no_ray)
-    with pytest.raises(RobotpolishError, match="Ray is not installed"):
-        sweep(PLATE, [("pattern.type", ["spade"])], tmp_path / "x", engine="ray")
+    assert main(["sweep", PLATE, "--set", "pattern.type=spade", "-o", str(tmp_path / "x"), "--engine", "ray"]) == 2
+    assert "Ray is not installed" in capsys.readouterr().err and not (tmp_path / "x").exists()
     out = tmp_path / "sweep"
     code = main(["sweep", PLATE, "--set", "carrier.passes=1", "--set", "pattern.type=trochoid,spade",
                  "-o", str(out)])
@@ -111,8 +113,8 @@ def test_sweep_of_a_part_in_hand_cell(tmp_path):
     """The part-in-hand knee cell (tool.pose, workpiece.mount) sweeps and compares like any other;
     its variant files keep the fixed tool and the part on the flange."""
     out = tmp_path / "sweep"
-    r = sweep("cells/knee-in-hand.yaml", [("carrier.passes", [1]), ("pattern.type", ["trochoid", "spade"])], out,
-              engine="serial")
+    r = sweep("cells/knee-in-hand.yaml", [("carrier.passes", [1]), ("pattern.type", ["trochoid", "spade"])])
+    r.write(out)
     assert r.ok == 2, [row.get("failures") or row.get("error") for row in r.rows]
     cell = rp.load_cell(out / r.rows[1]["cell"])
     assert cell.workpiece.in_hand and cell.tool.fixed and cell.pattern.type == "spade"
@@ -124,10 +126,12 @@ def test_a_variant_that_cannot_be_planned_is_a_row_naming_its_cell_file(tmp_path
     """plate-irb4600 at 1.5 s per loop: its passes outgrow one RAPID piece, refused before any work;
     the sweep goes on, and the row's error names the variant file in the written folder."""
     out = tmp_path / "sweep"
-    r = sweep("cells/plate-irb4600.yaml", [("carrier.passes", [1]), ("process.loop_time", [0.8, 1.5])], out,
-              engine="serial")
+    r = sweep("cells/plate-irb4600.yaml", [("carrier.passes", [1]), ("process.loop_time", [0.8, 1.5])])
+    r.write(out)
     assert r.ok == 1 and r.rows[0]["ok"] is True
-    err = r.rows[1]["error"]
     variant = out / "cells" / "v002.yaml"
     line = next(i for i, s in enumerate(variant.read_text().splitlines(), 1) if "{loop_time: 1.5" in s)
-    assert err.startswith(f"CellError: {variant}:{line}: process.loop_time: rapid: the longest pass")
+    # the result names the file relative to the output folder, the written rows name it there
+    assert r.rows[1]["error"].startswith(f"CellError: cells/v002.yaml:{line}: process.loop_time: rapid: ")
+    for err in (r.rows_in(out)[1]["error"], _rows(out / "sweep.csv")[1]["error"]):
+        assert err.startswith(f"CellError: {variant}:{line}: process.loop_time: rapid: the longest pass")

@@ -8,7 +8,6 @@ on PATH.
 from __future__ import annotations
 
 import functools
-import io
 import json
 import shutil
 import socket
@@ -22,7 +21,6 @@ import pytest
 
 from robotpolish.cli import main
 from robotpolish.outputs import view
-from robotpolish.runtime.progress import Progress, progress
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -222,37 +220,6 @@ def test_live_viewer_starts_on_loopback_and_stops(program, capsys, tmp_path):
         v.close()
     assert v.process.poll() is not None, "meshcat-server still running after close()"
     assert not _port_open(web.port) and not _port_open(zmq.port)
-
-
-# --------------------------------------------------------------------------- progress
-
-
-def test_progress_quiet_when_piped_or_ci(monkeypatch):
-    buf = io.StringIO()
-    with progress(10, "IK", stream=buf) as bar:
-        for k in range(11):
-            bar(k, 10)
-    assert buf.getvalue() == "" and not bar.active
-    monkeypatch.setenv("CI", "true")
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty = Tty()
-    assert not Progress(5, stream=tty).active
-    monkeypatch.delenv("CI")
-    assert Progress(5, stream=tty).active
-
-
-def test_progress_draws_one_line():
-    buf = io.StringIO()
-    with Progress(200, "IK", stream=buf, force=True, interval=0.0) as bar:
-        for k in range(0, 201, 50):
-            bar(k, 200)
-    out = buf.getvalue()
-    assert out.endswith("\n") and out.count("\n") == 1
-    assert out.split("\r")[-1].startswith("IK [" + "#" * 30 + "] 100 % 200/200")
 
 
 def test_the_view_of_a_colliding_plan_marks_the_first_collision(tmp_path):

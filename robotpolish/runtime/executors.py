@@ -1,36 +1,53 @@
-"""Where independent work runs: in this process, or in forked processes on the other cores.
+"""Where independent work runs: here, in forked processes on the other cores, or on a Ray cluster.
 
 The stages take no process decisions: a stage with independent parts (the two halves of the IK,
-the checks beside the analysis) takes an ``executor`` and hands it calls with
-``executor.submit(fn, *args)``, which returns a :class:`Call`; ``call.result()`` is ``fn``'s value
-or raises what ``fn`` raised.
+the checks beside the analysis, the variants of a sweep) takes an ``executor`` and hands it calls.
+Every executor has the shape of :class:`concurrent.futures.Executor`: ``submit(fn, *args)``
+returns a :class:`~concurrent.futures.Future` whose ``result()`` is ``fn``'s value or raises what
+``fn`` raised, and whose ``cancel()`` stops the call if it still runs; ``map``, ``shutdown`` and
+``with`` as in the standard library; ``workers`` says how many calls run at once and ``name``
+what runs them.
 
 - :class:`SerialExecutor` (the library's default) runs each call at once, here.
 - :class:`ForkingExecutor` (the command line's) runs each call in a forked child process: the
   child inherits everything by fork (the cell model, placo's solver, the arrays) and only the
   value crosses back. A child that submits runs its calls inline (no grandchildren), and so does
   a machine with one core or without fork.
+- :class:`RayExecutor` runs each call as a Ray task (the optional ``sweep`` extra: ``pip install
+  -e ".[sweep]"``): the function and its arguments are pickled, so it suits calls of plain data
+  (a cell file's path, overrides), not calls that share this process's objects.
 
-Both run every call with BLAS on one thread (:func:`one_blas_thread`): the pipeline already
-runs one process per core, and BLAS threads on top of them only compete for the cores.
+All run every call with BLAS on one thread (:func:`one_blas_thread`): the work already runs one
+process per core, and BLAS threads on top of them only compete for the cores.
 
+The futures of a forked call or a Ray task are collected when asked for (no thread waits for
+them): :func:`wait_first` and :func:`map_unordered` wait on any executor's futures.
 :func:`run_graph` runs a small dependency graph of named tasks on an executor.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import ctypes
 import ctypes.util
+import logging
 import multiprocessing as mp
 import os
 import signal
+import time
+import weakref
 from dataclasses import dataclass
 from multiprocessing.connection import wait
-from typing import Any, Callable
+from typing import Any, Callable, Iterable, Iterator, TypeVar
 
 from threadpoolctl import threadpool_limits
 
 from robotpolish.errors import RobotpolishError
+from robotpolish.runtime import heavy
+
+T = TypeVar("T")
+Future = cf.Future
+Say = Callable[[str], None]
 
 
 def one_blas_thread():
@@ -38,40 +55,139 @@ def one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-class Call:
-    """A submitted call: :meth:`result` waits for its value or raises its exception."""
-
-    def result(self):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def ready(self) -> bool:
-        return True
-
-    def cancel(self) -> None:
-        """Stop the call if it still runs (the caller failed before it needed the value)."""
+def _quiet(msg: str) -> None:
+    pass
 
 
-class _Done(Call):
-    def __init__(self, fn, args):
-        try:
-            with one_blas_thread():
-                self._value, self._error = fn(*args), None
-        except Exception as exc:  # noqa: BLE001 - raised at result(), like a forked call's
-            self._value, self._error = None, exc
-
-    def result(self):
-        if self._error is not None:
-            raise self._error
-        return self._value
+# --------------------------------------------------------------------------- the interface
 
 
-class SerialExecutor:
+class Executor(cf.Executor):
+    """The executors' common part: :meth:`map` keeps at most :attr:`workers` calls running.
+
+    Attributes:
+        name: what runs the calls (``serial``, ``fork``, ``ray``).
+        workers: how many calls run at once.
+    """
+
+    name = "serial"
+    _workers = 1
+
+    def __init__(self) -> None:
+        self._shut = False
+
+    @property
+    def workers(self) -> int:
+        return self._workers
+
+    def _check_open(self) -> None:
+        if self._shut:
+            raise RuntimeError("cannot submit a call after shutdown")
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """No more calls."""
+        self._shut = True
+
+    def map(self, fn: Callable[..., T], *iterables: Iterable[Any], timeout: float | None = None,
+            chunksize: int = 1) -> Iterator[T]:
+        """``fn(*args)`` for each ``args`` of ``zip(*iterables)``, in order, at most
+        :attr:`workers` running at once (``timeout`` and ``chunksize`` are not used)."""
+        ready: dict[int, T] = {}
+        nxt = 0
+        for i, value in map_unordered(self, fn, zip(*iterables)):
+            ready[i] = value
+            while nxt in ready:
+                yield ready.pop(nxt)
+                nxt += 1
+
+
+class SerialExecutor(Executor):
     """Runs every call at once, in this process."""
 
-    workers = 1
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        self._check_open()
+        f: Future[T] = Future()
+        try:
+            with one_blas_thread():
+                value = fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - raised at result(), like a forked call's
+            f.set_exception(exc)
+        else:
+            f.set_result(value)
+        return f
 
-    def submit(self, fn: Callable, *args) -> Call:
-        return _Done(fn, args)
+
+class _Collected(Future):
+    """A future whose outcome is collected when asked for (:meth:`_collect`), not pushed by a thread."""
+
+    def _collect(self, timeout: float | None) -> None:  # pragma: no cover - interface
+        """Set the outcome if it arrives within ``timeout`` [s] (None: wait for it)."""
+        raise NotImplementedError
+
+    @classmethod
+    def _wait_any(cls, futures: list, timeout: float | None) -> None:  # pragma: no cover - interface
+        """Return once one of ``futures`` (of this class, unfinished) has its outcome, or after ``timeout`` [s]."""
+        raise NotImplementedError
+
+    def done(self) -> bool:
+        if not super().done():
+            self._collect(0)
+        return super().done()
+
+    def result(self, timeout: float | None = None):
+        if not super().done():
+            self._collect(timeout)
+        return super().result(timeout=0)
+
+    def exception(self, timeout: float | None = None):
+        if not super().done():
+            self._collect(timeout)
+        return super().exception(timeout=0)
+
+
+def _wait_others(futures: list, timeout: float | None) -> None:
+    cf.wait(futures, timeout=timeout, return_when=cf.FIRST_COMPLETED)
+
+
+def wait_first(futures: Iterable[Future]) -> Future:
+    """One finished future of ``futures`` (the first finished in their order; waits for one)."""
+    futures = list(futures)
+    if not futures:
+        raise ValueError("no futures to wait for")
+    while True:
+        for f in futures:
+            if f.done():
+                return f
+        kinds: dict[Callable, list] = {}
+        for f in futures:
+            kinds.setdefault(type(f)._wait_any if isinstance(f, _Collected) else _wait_others, []).append(f)
+        # one kind (the usual case): wait on it; several: look at each in turn
+        for waiter, group in kinds.items():
+            waiter(group, None if len(kinds) == 1 else 0.01)
+
+
+def map_unordered(executor, fn: Callable[..., T], items: Iterable[tuple]) -> Iterator[tuple[int, T]]:
+    """``(index, fn(*items[index]))`` as each call ends, at most ``executor.workers`` running at
+    once; the calls still running are cancelled when the caller stops early or a call fails."""
+    todo = enumerate(items)
+    running: dict[Future, int] = {}
+    try:
+        while True:
+            for i, args in todo:
+                running[executor.submit(fn, *args)] = i
+                if len(running) >= max(1, executor.workers):
+                    break
+            if not running:
+                return
+            f = wait_first(running)
+            i = running.pop(f)
+            yield i, f.result()
+    finally:
+        for f in running:
+            f.cancel()
+
+
+# --------------------------------------------------------------------------- forked processes
 
 
 def _die_with_parent(parent: int) -> None:
@@ -86,14 +202,14 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _child(conn, fn, args, parent):
+def _child(conn, fn, args, kwargs, parent):
     # SIGTERM ends a child at once: the parent's handler (raise where the program is) inherited by
     # fork would have it report an error down a pipe nobody reads any more, and block there
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent)
     try:
         with one_blas_thread():
-            conn.send(("ok", fn(*args)))
+            conn.send(("ok", fn(*args, **kwargs)))
     except BaseException as exc:  # noqa: BLE001 - handed to the parent, which raises it
         try:
             conn.send(("error", exc))
@@ -103,36 +219,44 @@ def _child(conn, fn, args, parent):
         conn.close()
 
 
-class _Forked(Call):
-    def __init__(self, ctx, fn, args):
+class _Forked(_Collected):
+    """A call running in a forked child; its value comes back down a pipe."""
+
+    def __init__(self, ctx, fn, args, kwargs):
+        super().__init__()
         parent, child = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_child, args=(child, fn, args, os.getpid()), daemon=True)
+        self._proc = ctx.Process(target=_child, args=(child, fn, args, kwargs, os.getpid()), daemon=True)
         self._proc.start()
         child.close()
         self._conn = parent
-        self._got = None
 
-    def ready(self) -> bool:
-        return self._got is not None or self._conn.poll()
-
-    def result(self):
-        if self._got is None:
-            try:
-                self._got = self._conn.recv()
-            except EOFError:
-                self._proc.join()
-                raise RobotpolishError(f"a worker process stopped (exit status {self._proc.exitcode}); "
-                                       "see the message above") from None
+    def _collect(self, timeout: float | None) -> None:
+        if not self._conn.poll(timeout):
+            return
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:
             self._proc.join()
-        kind, value = self._got
+            self.set_exception(RobotpolishError(f"a worker process stopped (exit status {self._proc.exitcode}); "
+                                                "see the message above"))
+            return
+        finally:
+            self._conn.close()
+        self._proc.join()
         if kind == "error":
-            raise value
-        return value
+            self.set_exception(value)
+        else:
+            self.set_result(value)
 
-    def cancel(self) -> None:
-        if self._proc.is_alive():
+    @classmethod
+    def _wait_any(cls, futures: list, timeout: float | None) -> None:
+        wait([f._conn for f in futures], timeout)
+
+    def cancel(self) -> bool:
+        if not super(_Collected, self).done() and self._proc.is_alive():
             self._proc.terminate()
             self._proc.join()
+        return super().cancel()
 
 
 def can_fork() -> bool:
@@ -140,31 +264,162 @@ def can_fork() -> bool:
     return (os.cpu_count() or 1) >= 2 and "fork" in mp.get_all_start_methods()
 
 
-class ForkingExecutor:
+class ForkingExecutor(Executor):
     """Runs every call in a forked child process (inline in a child, or without fork).
 
     Making one puts this process's BLAS on one thread as well, for the rest of the process: the
     work done here goes on beside the children, one process per core.
     """
 
-    def __init__(self):
+    name = "fork"
+
+    def __init__(self) -> None:
+        super().__init__()
         self._pid = os.getpid()
-        self.workers = (os.cpu_count() or 1) if can_fork() else 1
+        self._workers = (os.cpu_count() or 1) if can_fork() else 1
         self._blas = one_blas_thread()  # applied now, for the rest of this process
+        self._calls: weakref.WeakSet[_Forked] = weakref.WeakSet()
 
-    def submit(self, fn: Callable, *args) -> Call:
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        self._check_open()
         if self.workers < 2 or os.getpid() != self._pid:
-            return _Done(fn, args)
-        return _Forked(mp.get_context("fork"), fn, args)
+            return SerialExecutor().submit(fn, *args, **kwargs)
+        call = _Forked(mp.get_context("fork"), fn, args, kwargs)
+        self._calls.add(call)
+        return call
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """No more calls; ``cancel_futures`` stops the children still running, ``wait`` waits for
+        the others."""
+        self._shut = True
+        for call in list(self._calls):
+            if cancel_futures:
+                call.cancel()
+            elif wait and not call.cancelled():
+                call.exception()
 
 
-def wait_any(calls: dict[str, Call]) -> str:
-    """The name of a finished call among ``calls`` (waits for one)."""
-    for name, c in calls.items():
-        if not isinstance(c, _Forked) or c._got is not None:
-            return name
-    conns = {c._conn: name for name, c in calls.items()}
-    return conns[wait(list(conns))[0]]
+# --------------------------------------------------------------------------- Ray
+
+
+def _ray_call(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a Ray worker, BLAS on one thread."""
+    with one_blas_thread():
+        return fn(*args, **kwargs)
+
+
+class _RayTask(_Collected):
+    """A call running as a Ray task."""
+
+    def __init__(self, ray, ref):
+        super().__init__()
+        self._ray, self._ref = ray, ref
+
+    def _collect(self, timeout: float | None) -> None:
+        ready, _ = self._ray.wait([self._ref], num_returns=1, timeout=timeout)
+        if not ready:
+            return
+        try:
+            value = self._ray.get(self._ref)
+        except self._ray.exceptions.RayTaskError as exc:  # what the call raised, as its own type
+            self.set_exception(exc.as_instanceof_cause())
+        except Exception as exc:  # noqa: BLE001 - a worker that died, a cancelled task
+            self.set_exception(exc)
+        else:
+            self.set_result(value)
+
+    @classmethod
+    def _wait_any(cls, futures: list, timeout: float | None) -> None:
+        futures[0]._ray.wait([f._ref for f in futures], num_returns=1, timeout=timeout)
+
+    def cancel(self) -> bool:
+        if not super(_Collected, self).done():
+            self._ray.cancel(self._ref, force=True)
+        return super().cancel()
+
+
+class RayExecutor(Executor):
+    """Runs every call as a Ray task (one CPU each) on a local cluster it starts (``num_cpus``
+    workers, default one per core) or on the cluster at ``address``; the cluster starts (or is
+    joined) at the first call or the first look at :attr:`workers`, and :meth:`shutdown` ends what
+    it started or joined. A Ray session already open in this process is used as it is and left
+    open. With ``address``, robotpolish and the files the calls read must exist at the same paths
+    on every node. An ImportError without Ray."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, *, num_cpus: int | None = None, say: Say | None = None):
+        super().__init__()
+        self._ray = heavy.ray()
+        self.address, self.num_cpus, self.say = address, num_cpus, say or _quiet
+        self._remote: Any = None
+        self._owned = False
+        self._workers = 0
+        self.start_seconds = 0.0  # [s] to start or join the cluster
+
+    def _start(self) -> None:
+        if self._remote is not None:
+            return
+        self._check_open()
+        ray = self._ray
+        self._owned = not ray.is_initialized()
+        if self._owned:
+            t = time.perf_counter()
+            options = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
+                       "configure_logging": True}
+            if self.address:
+                ray.init(address=self.address, **options)
+            else:
+                ray.init(num_cpus=self.num_cpus or os.cpu_count() or 1, **options)
+            self.start_seconds = time.perf_counter() - t
+        self._workers = int(ray.cluster_resources().get("CPU", 1))
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_call)
+        where = (f"the Ray cluster at {self.address}" if self.address else "a local Ray cluster") if self._owned \
+            else "the Ray session already open"
+        self.say(f"engine: {where}, {self._workers} CPU"
+                 + (f" (started in {self.start_seconds:.1f} s)" if self._owned else ""))
+
+    @property
+    def workers(self) -> int:
+        self._start()
+        return self._workers
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        self._start()
+        self._check_open()
+        return _RayTask(self._ray, self._remote.remote(fn, *args, **kwargs))
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """No more calls; ends the cluster this executor started or joined (what still runs with it)."""
+        self._shut = True
+        if self._owned and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._owned = False
+
+
+def make_executor(engine: str = "auto", address: str | None = None, say: Say | None = None) -> Executor:
+    """The executor named ``engine``: ``ray`` (an error without Ray), ``fork``, ``serial``, or
+    ``auto`` (Ray when installed, else serial, saying so). ``address`` joins a Ray cluster (needs Ray)."""
+    say = say or _quiet
+    if engine not in ("auto", "ray", "fork", "serial"):
+        raise RobotpolishError(f"unknown engine {engine!r}; expected auto, ray, fork or serial")
+    if engine in ("serial", "fork"):
+        if address:
+            raise RobotpolishError("--address joins a Ray cluster: it needs --engine ray or auto")
+        ex: Executor = SerialExecutor() if engine == "serial" else ForkingExecutor()
+        say("engine: serial, in this process" if ex.workers == 1 else f"engine: {ex.workers} forked processes")
+        return ex
+    try:
+        return RayExecutor(address, say=say)
+    except ImportError:
+        if engine == "ray" or address:
+            raise RobotpolishError('Ray is not installed: pip install -e ".[sweep]" (or use --engine serial)') \
+                from None
+        say('engine: Ray is not installed (pip install -e ".[sweep]"): running serially in this process')
+        return SerialExecutor()
+
+
+# --------------------------------------------------------------------------- task graphs
 
 
 #: the niceness of a background task's child process (:class:`Task`)
@@ -172,11 +427,12 @@ BACKGROUND_NICE = 10
 
 
 def _in_background(fn: Callable) -> Callable:
-    """``fn`` that lowers its process's priority first, when it runs in a child process."""
+    """``fn`` that lowers its process's priority first, when it runs in a child of this process
+    (a forked call; not here, not in a Ray worker, which other calls reuse)."""
     parent = os.getpid()
 
     def run(*args):
-        if os.getpid() != parent:
+        if os.getpid() != parent and os.getppid() == parent:
             os.nice(BACKGROUND_NICE)
         return fn(*args)
 
@@ -205,7 +461,7 @@ def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = No
     """
     values = dict(done or {})
     pending = {n: t for n, t in tasks.items() if n not in values}
-    running: dict[str, Call] = {}
+    running: dict[str, Future] = {}
 
     def start_ready():
         for n in [n for n, t in pending.items() if all(d in values for d in t.needs)]:
@@ -216,7 +472,8 @@ def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = No
     try:
         start_ready()
         while running:
-            n = wait_any(running)
+            first = wait_first(running.values())
+            n = next(name for name, f in running.items() if f is first)
             values[n] = running.pop(n).result()
             start_ready()  # what waited for this value starts before on_done does its own work
             if on_done is not None:

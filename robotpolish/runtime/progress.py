@@ -1,11 +1,12 @@
-"""A one-line progress bar on stderr, for the long stages (IK over thousands of poses).
+"""Progress of the long stages on stderr: a tqdm bar on a terminal, one line per stage elsewhere.
 
     with progress(total=4610, label="IK") as bar:
         solve_toolpath(cell_model, toolpath, progress=bar)   # calls bar(done, total)
 
-The bar draws only when stderr is a terminal and the ``CI`` environment variable is not set;
-otherwise every call is a no-op, so logs and piped output stay clean. It redraws at most every
-``interval`` seconds and finishes the line (newline) when the context exits.
+On a terminal (and without the ``CI`` environment variable) each stage draws a tqdm bar. Anywhere
+else (a pipe, a log file, CI) a stage writes one line as it ends, ``IK: 3.2 s``: its time from its
+first report to its end (its work reaching its total, the next stage starting, or the close).
+A stage that starts over (its count going back) draws a new bar, or writes a line again.
 """
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import TextIO
+from typing import Any, TextIO
 
-BAR_WIDTH = 30  # characters
+from tqdm import tqdm
 
 
-def enabled(stream: TextIO | None = None) -> bool:
-    """True when a progress bar should draw on ``stream`` (default stderr): a TTY and not CI."""
+def draws_bar(stream: TextIO | None = None) -> bool:
+    """True when a bar should draw on ``stream`` (default stderr): a terminal, and not CI."""
     stream = sys.stderr if stream is None else stream
     if os.environ.get("CI"):
         return False
@@ -31,10 +32,11 @@ def enabled(stream: TextIO | None = None) -> bool:
 
 
 class Progress:
-    """Callable ``bar(done, total=None)`` and context manager drawing ``label [####....] 42 % done/total``.
+    """One stage: callable ``bar(done, total=None)`` and context manager (see the module docstring).
 
     Attributes:
-        total: number of units of work; label: text before the bar; active: whether it draws.
+        total: units of work; label: the stage's name; active: whether a bar draws (else a line
+        at the end); seconds: the stage's time so far [s].
     """
 
     def __init__(self, total: int, label: str = "", *, stream: TextIO | None = None, interval: float = 0.1,
@@ -43,44 +45,63 @@ class Progress:
         self.label = label
         self.stream = sys.stderr if stream is None else stream
         self.interval = float(interval)
-        self.active = enabled(self.stream) if force is None else bool(force)
+        self.active = draws_bar(self.stream) if force is None else bool(force)
         self.done = 0
-        self._last = -float("inf")
-        self._drawn = False
+        self._bar: tqdm | None = None
+        self._start: float | None = None  # the run's first report [s], None before it
+        self._last = 0.0
+        self._ended = False  # the run reached its end (its bar closed, its line written)
+
+    @property
+    def seconds(self) -> float:
+        return 0.0 if self._start is None else self._last - self._start
 
     def __call__(self, done: int, total: int | None = None) -> None:
         """Report ``done`` units finished (of ``total``, which may change the total)."""
         if total is not None:
             self.total = max(0, int(total))
+        restart = int(done) < self.done
         self.done = int(done)
-        if not self.active:
+        if restart:
+            self._end()  # the run that started over
+            self._start, self._ended = None, False
+        elif self._ended:  # a report after the end (the total again) changes nothing
             return
-        now = time.monotonic()
-        if now - self._last >= self.interval or self.done >= self.total:
-            self._last = now
+        now = time.perf_counter()
+        if self._start is None:
+            self._start = now
+        self._last = now
+        if self.active:
             self._draw()
-
-    def line(self) -> str:
-        """The bar's text for the current state."""
-        frac = min(1.0, self.done / self.total) if self.total else 1.0
-        n = int(round(frac * BAR_WIDTH))
-        label = f"{self.label} " if self.label else ""
-        return f"{label}[{'#' * n}{'.' * (BAR_WIDTH - n)}] {100 * frac:3.0f} % {self.done}/{self.total}"
+        if self.done >= self.total:
+            self._end()
 
     def _draw(self) -> None:
-        self.stream.write("\r" + self.line() + "\x1b[K")
-        self.stream.flush()
-        self._drawn = True
+        if self._bar is None:
+            self._bar = tqdm(total=self.total, desc=self.label or None, file=self.stream, mininterval=self.interval,
+                             leave=True, dynamic_ncols=True)
+        if self._bar.total != self.total:
+            self._bar.total = self.total
+        self._bar.update(self.done - self._bar.n)
+
+    def _end(self) -> None:
+        """End the run: close its bar (which stays, with the run's own time), or write its line."""
+        if self._ended or self._start is None:
+            return
+        self._ended = True
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        elif not self.active:
+            label = f"{self.label}: " if self.label else ""
+            self.stream.write(f"{label}{self.seconds:.1f} s\n")
+            self.stream.flush()
 
     def close(self) -> None:
-        """Finish the line (only if something was drawn)."""
-        if self.active and self._drawn:
-            self._draw()
-            self.stream.write("\n")
-            self.stream.flush()
-            self._drawn = False
+        """End the stage: finish the bar's line, or write the stage's line if not yet written."""
+        self._end()
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -88,29 +109,30 @@ class Progress:
 
 
 def progress(total: int, label: str = "", **kwargs) -> Progress:
-    """A :class:`Progress` bar for ``total`` units of work (see the module docstring)."""
+    """A :class:`Progress` of ``total`` units of work (see the module docstring)."""
     return Progress(total, label, **kwargs)
 
 
 class StageProgress:
-    """``callback(stage, done, total)``: one bar per stage label, each finished when the next starts."""
+    """``callback(stage, done, total)``: one :class:`Progress` per stage label, each ended when
+    the next starts (keyword arguments: :class:`Progress`'s)."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         self._kwargs = kwargs
-        self._bar: Progress | None = None
+        self._stage: Progress | None = None
 
     def __call__(self, stage: str, done: int, total: int) -> None:
-        if self._bar is None or self._bar.label != stage:
+        if self._stage is None or self._stage.label != stage:
             self.close()
-            self._bar = Progress(total, stage, **self._kwargs)
-        self._bar(done, total)
+            self._stage = Progress(total, stage, **self._kwargs)
+        self._stage(done, total)
 
     def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-            self._bar = None
+        if self._stage is not None:
+            self._stage.close()
+            self._stage = None
 
 
 def stage_progress(**kwargs) -> StageProgress:
-    """A stage-labelled progress callback (quiet unless stderr is a terminal outside CI)."""
+    """A stage-labelled progress callback: bars on a terminal, a line per stage elsewhere."""
     return StageProgress(**kwargs)
