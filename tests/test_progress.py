@@ -46,6 +46,16 @@ def test_elsewhere_a_stage_writes_one_line_with_its_time():
         assert not bar.active and re.fullmatch(r"IK: 0\.[23] s\n", buf.getvalue()), buf.getvalue()
     assert buf.getvalue().count("\n") == 1  # written once, at the end of the work, not again at the close
     buf = io.StringIO()
+    with progress(2, "sweep", stream=buf) as bar:  # the time counts from the start, not the first report
+        time.sleep(0.25)
+        bar(1)
+        bar(2)
+    assert re.fullmatch(r"sweep: 0\.[23] s\n", buf.getvalue()), buf.getvalue()
+    buf = io.StringIO()
+    with progress(3, "nothing", stream=buf):
+        pass
+    assert buf.getvalue() == ""  # no report, no line
+    buf = io.StringIO()
     with progress(10, "outputs", stream=buf) as bar:
         bar(3, 10)
         assert buf.getvalue() == ""

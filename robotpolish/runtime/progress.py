@@ -5,7 +5,8 @@
 
 On a terminal (and without the ``CI`` environment variable) each stage draws a tqdm bar. Anywhere
 else (a pipe, a log file, CI) a stage writes one line as it ends, ``IK: 3.2 s``: its time from its
-first report to its end (its work reaching its total, the next stage starting, or the close).
+start (the bar made: by :class:`StageProgress`, at the stage's first report) to its last report,
+once its work reaches its total, the next stage starts or it is closed.
 A stage that starts over (its count going back) draws a new bar, or writes a line again.
 """
 
@@ -48,13 +49,14 @@ class Progress:
         self.active = draws_bar(self.stream) if force is None else bool(force)
         self.done = 0
         self._bar: tqdm | None = None
-        self._start: float | None = None  # the run's first report [s], None before it
-        self._last = 0.0
+        self._start = time.perf_counter()  # the run's start [s]: made, or started over
+        self._last = self._start
+        self._reported = False  # a run without reports ends without a line
         self._ended = False  # the run reached its end (its bar closed, its line written)
 
     @property
     def seconds(self) -> float:
-        return 0.0 if self._start is None else self._last - self._start
+        return self._last - self._start
 
     def __call__(self, done: int, total: int | None = None) -> None:
         """Report ``done`` units finished (of ``total``, which may change the total)."""
@@ -62,15 +64,13 @@ class Progress:
             self.total = max(0, int(total))
         restart = int(done) < self.done
         self.done = int(done)
+        now = time.perf_counter()
         if restart:
             self._end()  # the run that started over
-            self._start, self._ended = None, False
+            self._start, self._ended = now, False
         elif self._ended:  # a report after the end (the total again) changes nothing
             return
-        now = time.perf_counter()
-        if self._start is None:
-            self._start = now
-        self._last = now
+        self._last, self._reported = now, True
         if self.active:
             self._draw()
         if self.done >= self.total:
@@ -86,7 +86,7 @@ class Progress:
 
     def _end(self) -> None:
         """End the run: close its bar (which stays, with the run's own time), or write its line."""
-        if self._ended or self._start is None:
+        if self._ended or not self._reported:
             return
         self._ended = True
         if self._bar is not None:
