@@ -227,7 +227,7 @@ def search_space(cell_path: Path, move: str) -> SearchSpace:
     part_xyz, part_rpy = _xyz_rpy(_get_pose(base, pose_key))
     base_xyz, base_rpy = _xyz_rpy(_get_pose(base, "robot.base"))
     return SearchSpace(cell, cell_path, base, move, moved, pose_key, rb, cell.robot.base.matrix, P_part, P_world,
-                   part_xyz, part_rpy, base_xyz, base_rpy)
+                       part_xyz, part_rpy, base_xyz, base_rpy)
 
 
 def default_region(s: SearchSpace, region: dict | None) -> dict[str, list[float]]:

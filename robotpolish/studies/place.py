@@ -79,10 +79,13 @@ from robotpolish.studies.variants import error_in, relative_error, variant_folde
 SCREEN_SAMPLES_PER_LOOP = 32
 #: a screen whose smallest feasible loop time exceeds the cell's by more than this share fails it
 SCREEN_RATE_TOLERANCE = 0.05
+
+
 # --------------------------------------------------------------------------- tasks (run in workers)
 
 
 def _screen_motion(path: str, overrides: dict) -> dict:
+    """:func:`screen_row`'s figures (it raises where that one returns an error row)."""
     cell = load_cell(path, overrides)
     cm = build_cell_model(cell)
     check_work(cell, cm.robot)
