@@ -7,6 +7,7 @@ child process with a 4 GB address-space cap and a time limit.
 
 import json
 import os
+import re
 import resource
 import signal
 import struct
@@ -30,9 +31,11 @@ def _stl(path: Path, triangles) -> Path:
 
 
 def _plan(args, capsys):
+    """``robotpolish plan ARGS``: its exit status, its stderr lines but the stages' (``IK: 0.3 s``,
+    written when stderr is no terminal), its stdout."""
     status = main(["plan", *map(str, args)])
     cap = capsys.readouterr()
-    return status, cap.err.strip().splitlines(), cap.out
+    return status, [e for e in cap.err.strip().splitlines() if not re.fullmatch(r"[^:]+: \d+\.\d s", e)], cap.out
 
 
 # ---------------------------------------------------------------------------- bad values -> exit 2
