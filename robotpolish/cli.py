@@ -26,11 +26,12 @@ from robotpolish.outputs.folder import STOP_REQUESTED, check_output
 from robotpolish.outputs.write import write_toolpath
 from robotpolish.pipeline import load_cell, plan, plan_and_write
 from robotpolish.planning.budget import WorkLimits
-from robotpolish.runtime.executors import ForkingExecutor
+from robotpolish.runtime.executors import ForkingExecutor, make_executor
 from robotpolish.runtime.progress import stage_progress
 from robotpolish.stages import toolpath_checked
+from robotpolish.studies.candidates import parse_region
 from robotpolish.studies.compare import compare
-from robotpolish.studies.place import parse_region, place
+from robotpolish.studies.place import place
 from robotpolish.studies.sweep import parse_set, sweep
 
 
@@ -38,67 +39,54 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robotpolish", description="Offline programming of robotic polishing cells.")
     p.add_argument("--version", action="version", version=f"robotpolish {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    limits = WorkLimits()
 
-    def cell_command(name, help, pattern=True):
+    def command(name, help, *, cell=True, overrides=True, pattern=True, out=True):
         c = sub.add_parser(name, help=help, description=help)
-        c.add_argument("cell", type=Path, help="cell file (YAML)")
-        if pattern:
+        if cell:
+            c.add_argument("cell", type=Path, help="cell file (YAML)")
+        if out:
+            c.add_argument("-o", "--output", type=Path, required=out is True, metavar="OUT", help="output folder")
+        if overrides and pattern:
             c.add_argument("--pattern", choices=PATTERN_TYPES, help="override pattern.type")
-        c.add_argument("--loop-time", type=_positive(float), metavar="S", help="override process.loop_time [s]")
-        limits = WorkLimits()
-        c.add_argument("--max-poses", type=_positive(int), default=limits.max_poses, metavar="N",
-                       help=f"refuse a cell of more tool poses (default {limits.max_poses:,})")
-        c.add_argument("--max-samples", type=_positive(int), default=limits.max_samples, metavar="N",
-                       help=f"refuse a program of more samples (default {limits.max_samples:,})")
+        if overrides:
+            c.add_argument("--loop-time", type=_positive(float), metavar="S", help="override process.loop_time [s]")
+            c.add_argument("--max-poses", type=_positive(int), default=limits.max_poses, metavar="N",
+                           help=f"refuse a cell of more tool poses (default {limits.max_poses:,})")
+            c.add_argument("--max-samples", type=_positive(int), default=limits.max_samples, metavar="N",
+                           help=f"refuse a program of more samples (default {limits.max_samples:,})")
         return c
 
-    t = cell_command("toolpath", "make the 5-axis polishing toolpath: toolpath.csv (and program.mpf for sinumerik)")
-    t.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output folder")
-    pl = cell_command("plan", "plan the cell: toolpath, IK, timing, checks; write the trajectory, report, view "
-                              "and programs")
-    pl.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output folder")
+    command("toolpath", "make the 5-axis polishing toolpath: toolpath.csv (and program.mpf for sinumerik)")
+    pl = command("plan", "plan the cell: toolpath, IK, timing, checks; write the trajectory, report, view and programs")
     pl.add_argument("--force", action="store_true",
                     help="export programs even when a check fails (their headers say UNVERIFIED)")
-    cell_command("check", "run the whole pipeline and the checks, export nothing")
-    cm = cell_command("compare", "plan the cell with each of the three patterns (same carrier, loop time and robot), "
-                                 "check each, and compare cycle time, time proportionality, wear, coverage, removal",
-                      pattern=False)
-    cm.add_argument("-o", "--output", type=Path, metavar="OUT",
-                    help="also write compare.txt, compare.json, compare.png (and compare-tradeoff.png)")
+    command("check", "run the whole pipeline and the checks, export nothing", out=False)
+    cm = command("compare", "plan, check and compare the cell with each of the three patterns (same carrier, loop "
+                            "time and robot)", pattern=False, out="optional")
     cm.add_argument("--loop-times", metavar="S1,S2,...", type=lambda t: [_positive(float)(x) for x in t.split(",")],
                     help="plan every pattern at each of these loop times [s]: cycle time against uniformity")
-    v = cell_command("view", "plan the cell and show it in a live meshcat viewer (prints the URL)")
-    v.add_argument("--seconds", type=_positive(float), metavar="S",
-                   help="stop the viewer after S seconds (default: Ctrl-C)")
-    pc = sub.add_parser("place", help="search where the part (or the robot) must stand for the whole plan to pass "
-                                      "every check; write placed.yaml, placements.csv and placements.png",
-                        description="search the part's (or robot base's) placement: reach screen, IK of a coarse "
-                                    "toolpath, then full plans of the best few")
-    pc.add_argument("cell", type=Path, help="cell file (YAML)")
-    pc.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output folder")
+    v = command("view", "plan the cell and show it in a live meshcat viewer (prints the URL)", out=False)
+    v.add_argument("--seconds", type=_positive(float), metavar="S", help="stop the viewer after S seconds")
+    pc = command("place", "search where the part (or the robot) must stand for the whole plan to pass every check",
+                 overrides=False)
     pc.add_argument("--move", choices=("part", "robot"), default="part",
-                    help="move the workpiece (workpiece.pose, default; for a part in hand the fixed tool "
-                         "stand, tool.pose) or the robot base (robot.base)")
+                    help="move the workpiece (workpiece.pose; for a part in hand the tool stand, tool.pose) or the "
+                         "robot base (robot.base)")
     pc.add_argument("--region", action="append", metavar="KEY=LO:HI:STEP",
-                    help="x, y, z (the cell's units) or yaw (deg) as LO:HI:STEP or V1,V2,...; repeatable "
-                         "(default: the plane of the current pose within the robot's reach, yaw +0/+90)")
-    pc.add_argument("--carry", metavar="NAMES", help="obstacles moved with the part, comma-separated, or 'none' "
-                                                     "(default: those under the part)")
-    pc.add_argument("--screen", type=_positive(int), default=32, metavar="N", help="candidates screened with IK "
-                                                                                  "(default 32)")
-    pc.add_argument("--top", type=_positive(int), default=3, metavar="N", help="full plans per round (default 3)")
-    sw = sub.add_parser("sweep", help="plan and check the Cartesian product of cell key values; write sweep.csv, "
-                                      "sweep.html and each variant's cell file",
-                        description="plan and check every combination of --set values, one checked plan per variant")
-    sw.add_argument("cell", type=Path, help="cell file (YAML)")
+                    help="x, y, z (the cell's units) or yaw (deg) as LO:HI:STEP or V1,V2,...; repeatable")
+    pc.add_argument("--carry", metavar="NAMES", help="obstacles moved with the part, comma-separated, or 'none'")
+    pc.add_argument("--screen", type=_positive(int), default=32, metavar="N", help="candidates screened with IK")
+    pc.add_argument("--top", type=_positive(int), default=3, metavar="N", help="full plans per round")
+    sw = command("sweep", "plan and check every combination of --set values, one checked plan per variant",
+                 overrides=False)
     sw.add_argument("--set", action="append", required=True, metavar="KEY=V1,V2,...", dest="sets",
                     help="a cell key and its values, e.g. pattern.type=trochoid,spade; repeatable")
-    sw.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="output folder")
     for c in (pc, sw):
-        c.add_argument("--engine", choices=("auto", "ray", "serial"), default="auto",
-                       help="auto: Ray when installed (pip install -e '.[sweep]'), else serial")
+        c.add_argument("--engine", choices=("auto", "ray", "fork", "serial"), default="auto",
+                       help="auto: Ray when installed (pip install -e '.[sweep]'), else serial; fork: one per core")
         c.add_argument("--address", metavar="ADDR", help="join this Ray cluster (default: start a local one)")
-    sub.add_parser("robots", help="list the robot library", description="list the robot library")
+    command("robots", "list the robot library", cell=False, overrides=False, out=False)
     return p
 
 
@@ -215,38 +203,34 @@ def cmd_compare(args, command: str) -> int:
     return 0
 
 
+def _workdir(args, out: Path) -> Path | None:
+    """Where a study's cell files wait while planned: beside the output folder on a Ray cluster
+    (which every node sees, as the output folder), else the system's temporary folder."""
+    return out.parent if args.address else None
+
+
 def cmd_place(args, command: str) -> int:
+    region = parse_region(args.region)
+    out = check_output(args.output)  # before the work, not after it
     carry = None if args.carry is None else [n for n in args.carry.split(",") if n.strip() and n != "none"]
-    r = place(args.cell, args.output, move=args.move, region=parse_region(args.region), carry=carry,
-              screen=args.screen, top=args.top, engine=args.engine, address=args.address, say=_say)
-    c = r.counts
-    print(f"place     {c['candidates']} candidates, {c['within_reach']} within reach, {c['screened']} screened, "
-          f"{c['planned']} planned, {c['passed']} pass every check ({r.engine}; "
-          + ", ".join(f"{k} {v:.1f} s" for k, v in r.seconds.items()) + ")")
-    for row in r.rows[:5]:
-        print(f"  {row['rank']:>3} {row['candidate']} x={row['x']:g} y={row['y']:g} z={row['z']:g} yaw={row['yaw']:g}: "
-              f"{row['stage']} {row['why'] or 'ok'}"
-              + (f", loop time >= {row['score_loop_time_s']:.3f} s" if row.get("score_loop_time_s") else ""))
-    if r.best is None:
-        print("placed    none: no candidate passed every check (see placements.csv)")
-    else:
-        print(f"placed    {r.move} at x={r.best['x']:g} y={r.best['y']:g} z={r.best['z']:g} {r.units}, "
-              f"yaw {r.best['yaw']:g} deg: {args.output / 'placed.yaml'}")
+    with make_executor(args.engine, args.address, _say) as executor:
+        r = place(args.cell, move=args.move, region=region, carry=carry, screen=args.screen,
+                  top=args.top, executor=executor, workdir=_workdir(args, out), say=_say)
+    r.write(out)
+    print(r.summary(out))
     print(f"wrote     {args.output}")
     return 0 if r.ok else 1
 
 
 def cmd_sweep(args, command: str) -> int:
-    r = sweep(args.cell, [parse_set(s) for s in args.sets], args.output, engine=args.engine, address=args.address,
-              say=_say)
-    print(r.table())
-    errors = [row for row in r.rows if row.get("error")]
-    for row in errors:
-        print(f"error     {row['variant']}: {row['error']}")
-    print(f"sweep     {len(r.rows)} variants, {r.ok} pass every check, {len(errors)} could not be planned "
-          f"({r.engine}, {r.workers} workers, {r.seconds:.1f} s)")
+    sets = [parse_set(s) for s in args.sets]
+    out = check_output(args.output)  # before the work, not after it
+    with make_executor(args.engine, args.address, _say) as executor:
+        r = sweep(args.cell, sets, executor=executor, workdir=_workdir(args, out), say=_say)
+    r.write(out)
+    print(r.summary(out))
     print(f"wrote     {args.output}")
-    return 0 if r.ok and not errors else 1
+    return 0 if r.ok and not r.failed_variants else 1
 
 
 def cmd_robots(args, command: str) -> int:

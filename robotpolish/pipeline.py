@@ -36,10 +36,16 @@ from robotpolish.outputs.view import open_viewer
 from robotpolish.outputs.write import view_page, write_outputs, write_plan, write_report_page
 from robotpolish.planning.budget import WorkLimits
 from robotpolish.planning.motion import Motion
-from robotpolish.runtime.executors import SerialExecutor, run_graph
+from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor, can_fork, run_graph
 from robotpolish.stages import plan_motion_checked, plan_tasks, program_formats, task_seconds
 
 __all__ = ["Plan", "load_cell", "plan", "plan_and_write"]
+
+
+def default_executor():
+    """The command line's executor: forked processes, one per core, where this machine forks and
+    has a second core (which puts this process's BLAS on one thread); else this process alone."""
+    return ForkingExecutor() if can_fork() else SerialExecutor()
 
 
 def load_cell(path, overrides: dict | None = None, **keys) -> Cell:
@@ -64,7 +70,7 @@ class Plan:
             (:class:`~robotpolish.analysis.Analysis`).
         programs: per robot program format, the controller model's check (:class:`ProgramCheck`).
         stage_seconds: wall time per stage [s].
-        executor: where :meth:`export` runs its work (default serial).
+        executor: where :meth:`export` runs its work (default: :func:`default_executor`).
     """
 
     motion: Motion
@@ -86,8 +92,8 @@ class Plan:
     @classmethod
     def from_motion(cls, motion: Motion, executor=None) -> Plan:
         """The plan of a motion (:func:`~robotpolish.planning.motion.plan_motion`'s): its checks,
-        analysis and program checks computed on ``executor`` (default serial)."""
-        executor = executor if executor is not None else SerialExecutor()
+        analysis and program checks computed on ``executor`` (default: :func:`default_executor`)."""
+        executor = executor if executor is not None else default_executor()
         values = run_graph(plan_tasks(motion), executor)
         return _make_plan(motion, {k: v[0] for k, v in values.items()}, task_seconds(values), executor, {})
 
@@ -140,7 +146,7 @@ class Plan:
         programs only when :attr:`ok`, or with ``force`` (their headers say UNVERIFIED). Returns the paths."""
         formats = program_formats(self.cell, self.cell_model, formats)
         command = command or f"robotpolish.plan({str(self.cell.path or self.cell.name)!r}).export(...)"
-        return write_plan(self, out, executor=self.executor or SerialExecutor(), formats=formats, force=force,
+        return write_plan(self, out, executor=self.executor or default_executor(), formats=formats, force=force,
                           command=command, progress=progress, prepared=dict(self.prepared))
 
     def write_report(self, out) -> Path:
@@ -177,7 +183,8 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         cell_or_path: a :class:`~robotpolish.cell.spec.Cell` or the path of a cell file.
         pattern: override ``pattern.type`` (trochoid, spade, triangular).
         loop_time: override ``process.loop_time`` [s].
-        executor: where independent work runs (:mod:`robotpolish.runtime.executors`); default serial.
+        executor: where independent work runs (:mod:`robotpolish.runtime.executors`); default
+            :func:`default_executor`, as the command line (``SerialExecutor()``: all in this process).
         progress: optional ``progress(stage, done, total)`` callback for the long stages.
         cell_model: a prebuilt cell model of the same cell to reuse.
         work_limits: the most passes, poses, samples and grid nodes the cell may ask for
@@ -187,7 +194,7 @@ def plan(cell_or_path, *, pattern: str | None = None, loop_time: float | None = 
         CellError: bad input (exit status 2 in the command line). A plan that fails a check is
             returned, with ``ok`` False.
     """
-    executor = executor if executor is not None else SerialExecutor()
+    executor = executor if executor is not None else default_executor()
     motion, prepared = plan_motion_checked(cell_or_path, pattern=pattern, loop_time=loop_time, executor=executor,
                                            progress=progress, cell_model=cell_model, work_limits=work_limits)
     known = {k: prepared.pop(k) for k in ("ideal",) if k in prepared}
@@ -200,7 +207,7 @@ def plan_and_write(cell_or_path, out, *, pattern=None, loop_time=None, executor=
                    output_progress=None) -> Plan:
     """:func:`plan` and :meth:`Plan.export` in one task graph: the figures are drawn while the
     checks run. Returns the plan; the files are in ``out``."""
-    executor = executor if executor is not None else SerialExecutor()
+    executor = executor if executor is not None else default_executor()
     motion, prepared = plan_motion_checked(cell_or_path, pattern=pattern, loop_time=loop_time, executor=executor,
                                            progress=progress, work_limits=work_limits)
     formats = program_formats(motion.cell, motion.cell_model, None)

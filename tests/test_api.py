@@ -1,6 +1,7 @@
 """The Python API as a notebook uses it: plan, look, export — the same files as the command line."""
 
 import json
+import os
 import re
 import shlex
 
@@ -46,7 +47,7 @@ def _first_difference(a: str, b: str) -> str | None:
 def knee_both(tmp_path_factory):
     root = tmp_path_factory.mktemp("api")
     argv = ["plan", str(CELLS / "knee.yaml"), "-o", str(root / "cli")]
-    p = rp.plan(CELLS / "knee.yaml")            # serial executor: everything in this process
+    p = rp.plan(CELLS / "knee.yaml", executor=rp.SerialExecutor())  # everything in this process
     ok, metrics = p.ok, p.report["metrics"]
     # the programs quote the command that made them: the same one here, so that the headers compare
     # too (a long path wraps the header's "made by" comment onto more lines)
@@ -153,3 +154,12 @@ def test_the_text_comparison_sees_a_changed_digit():
     assert _first_difference(a, a + "\nM2") == "2 lines against 3"
     # a line more in the middle (a wrapped comment) is named where it starts
     assert _first_difference("; made by: x\n" + a, "; made by: x\n; y\n" + a).startswith("line 2")
+
+
+def test_the_library_plans_on_the_command_lines_executor():
+    from robotpolish.pipeline import default_executor
+    from robotpolish.runtime.executors import can_fork
+
+    ex = default_executor()
+    assert isinstance(ex, rp.ForkingExecutor if can_fork() else rp.SerialExecutor)
+    assert ex.workers == ((os.cpu_count() or 1) if can_fork() else 1)

@@ -1,7 +1,7 @@
 """The corner rounding of the Spade and Triangular reversals: chosen, not picked from a list.
 
 Their reversals need unbounded acceleration at constant ``du/dt``. With ``pattern.corner_radius``
-unset, :func:`choose_corners` gives every corner of every pass its own blend half-width ``δ``
+unset, :func:`corner_search` gives every corner of every pass its own blend half-width ``δ``
 [loops], the smallest at which that corner holds the rate (the robot's acceleration capability
 varies along a pass): from a solve with sharp corners, the shortest loop time each corner allows
 is read from the exact per-interval rate of the joint spline (:func:`corner_loop_times`); the
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -170,17 +171,40 @@ def corner_loop_times(u, rate, kind: str, loops: int, reach: float):
     return quarters, t_corner
 
 
-def _preset_corners(cell, solve, limits):
+@dataclass(frozen=True)
+class SolveRequest:
+    """The corner search asks for the toolpath and joint path with these corners: ``corner`` a
+    half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.planning.patterns.tri`);
+    ``again``: solved from the last ones (only the passes of ``only``, the others kept; None: all)."""
+
+    corner: Any  # float, or a list of (4 loops + 1,) arrays
+    only: frozenset | None = None
+    again: bool = False
+
+
+@dataclass(frozen=True)
+class ProbeRequest:
+    """The corner search asks for the joints [rad] of the stretch ``u0..u1`` [loops] of a pass
+    geometry (given one blend half-width for every corner), followed from the configuration of
+    ``pass_joints`` (the sharp solve's) at ``u0``: answered with ``(u, q)``."""
+
+    geometry: Any  # PassGeometry
+    pass_joints: Any  # PassJoints
+    u0: float
+    u1: float
+
+
+def _preset_corners(cell, limits):
     """The trochoid (no corners) or the cell's own ``pattern.corner_radius``: ``(toolpath,
     joint_path, CornerRounding)``; None when the rounding is to be chosen."""
     R, T = cell.pattern.R, cell.process.loop_time
     if cell.pattern.type == "trochoid":
-        tp, jp = solve(0.0)
+        tp, jp = yield SolveRequest(0.0)
         return tp, jp, CornerRounding("none (the trochoid has no corners)", 0.0, 0.0)
     if cell.pattern.corner_radius is None:
         return None
     d = corner_halfwidth(cell.pattern.corner_radius, R)
-    tp, jp = solve(d)
+    tp, jp = yield SolveRequest(d)
     rate = rate_summary(jp, limits, T)
     if d == 0:
         mode = ("sharp (from the cell)" if rate.holds else
@@ -254,7 +278,7 @@ class _BlendCurve:
         return np.where(k == 1, np.interp(w, grid[:2], ratio[:2]), loglog)
 
 
-def _probe_curve(ps: _CornerSearch, sharp: RateSummary, jp, t_sharp: dict, probe) -> _BlendCurve:
+def _probe_curve(ps: _CornerSearch, sharp: RateSummary, jp, t_sharp: dict):
     """The curve measured around the worst corner: a few loops of the worst pass, solved at each
     of ``PROBE_WIDTHS``; the median of its corners' ratios."""
     T = ps.loop_time
@@ -269,7 +293,7 @@ def _probe_curve(ps: _CornerSearch, sharp: RateSummary, jp, t_sharp: dict, probe
     over = t0 > T
     grid, ratio = [0.0], [1.0]
     for w in PROBE_WIDTHS:
-        u, q = probe(replace(g_w, corner=w), pj_w, u0, u1)
+        u, q = yield ProbeRequest(replace(g_w, corner=w), pj_w, u0, u1)
         r = max_uniform_rate(pass_spline(u, q), ps.limits)
         t_w = corner_loop_times(u, r, ps.kind, g_w.loops, ps.reach)[1][inside]
         grid.append(w)
@@ -308,27 +332,22 @@ def _automatic(R: float, T: float, tp, jp, d: dict, rate: RateSummary, sharp: Ra
                                       [t_sharp[i] <= T for i in sorted(t_sharp)]))))
 
 
-def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
-    """The corner rounding of ``cell`` and the toolpath and joint path built with it.
+def corner_search(cell, limits, max_rounds: int = 4):
+    """The corner rounding of ``cell``, as a generator: it yields what it needs solved
+    (:class:`SolveRequest`: answered with ``(toolpath, joint_path)``; :class:`ProbeRequest`:
+    answered with ``(u, q)``) and returns ``(toolpath, joint_path, CornerRounding)``. The caller
+    (:func:`robotpolish.planning.motion.plan_motion`) owns the loop: toolpath -> IK -> corners ->
+    toolpath.
 
     Args:
-        solve: ``solve(corner, only=None, previous=None) -> (toolpath, joint_path)``: ``corner``
-            a half-width [loops] or per pass an array per quarter loop (:func:`~robotpolish.planning.patterns.tri`);
-            ``previous``: a ``(toolpath, joint_path)`` of the same passes to solve again from (every
-            pass, or those of ``only``; the others are taken from it).
         limits: the :class:`~robotpolish.planning.timing.JointLimits` the rate must hold.
-        probe: ``probe(geometry, pass_joints, u0, u1) -> (u, q)``: the joints [rad] of a stretch
-            ``u0..u1`` [loops] of a pass geometry (the sharp one, given one blend half-width for
-            every corner), followed from the configuration of ``pass_joints`` (the sharp solve's) at ``u0``.
         max_rounds: correction rounds of the per-corner search after the sharp solve.
-
-    Returns ``(toolpath, joint_path, CornerRounding)``.
     """
-    preset = _preset_corners(cell, solve, limits)
+    preset = yield from _preset_corners(cell, limits)
     if preset is not None:
         return preset
     R, T = cell.pattern.R, cell.process.loop_time
-    tp, jp = solve(0.0)
+    tp, jp = yield SolveRequest(0.0)
     spl = cell.pattern.samples_per_loop
     t_aim = T * (1.0 - 3 * CORNER_SLACK)  # each corner aims a little below the loop time
     geoms = {g.index: g for g in tp.geometries}
@@ -344,15 +363,15 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
 
     if sharp.holds:  # every corner: the blend of one sample
         d = {i: d_floor[i] for i in geoms}
-        tp, jp = solve(ps.widths(d), previous=(tp, jp))
+        tp, jp = yield SolveRequest(ps.widths(d), again=True)
         return _automatic(R, T, tp, jp, d, rate_summary(jp, limits, T), sharp, t_sharp, [len(geoms)])
     # the loop time a corner allows falls with its blend along one curve, scaled by its loop time
     # when sharp: measured around the worst corner
-    curve = _probe_curve(ps, sharp, jp, t_sharp, probe)
+    curve = yield from _probe_curve(ps, sharp, jp, t_sharp)
     with np.errstate(divide="ignore"):
         d = {i: np.where(t > T, np.maximum(curve.width_for(t_aim / t), d_floor[i]), d_floor[i])
              for i, t in t_sharp.items()}
-    tp, jp = solve(ps.widths(d), previous=(tp, jp))
+    tp, jp = yield SolveRequest(ps.widths(d), again=True)
     rate, t_now = ps.measure(jp)
     rounds = [len(geoms)]
     t_prev: dict = {}
@@ -364,7 +383,7 @@ def choose_corners(cell, solve, limits, probe, max_rounds: int = 4):
                   sum(int(np.sum(t > T * (1.0 + 1e-9))) for t in t_now.values()), max(t.max() for t in t_now.values()))
         if not changed:
             break
-        tp, jp = solve(ps.widths(d), only=changed, previous=(tp, jp))
+        tp, jp = yield SolveRequest(ps.widths(d), only=frozenset(changed), again=True)
         rate, t_now = ps.measure(jp)
         rounds.append(len(changed))
     return _automatic(R, T, tp, jp, d, rate, sharp, t_sharp, rounds)

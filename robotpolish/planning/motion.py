@@ -3,7 +3,7 @@
 :func:`plan_motion` runs the stages and returns a :class:`Motion`; it raises only for bad input.
 Whether the motion may be exported is for the checks to say (:mod:`robotpolish.pipeline`).
 
-Corner rounding (Spade and Triangular): chosen by :func:`robotpolish.planning.corners.choose_corners` (the
+Corner rounding (Spade and Triangular): chosen by :func:`robotpolish.planning.corners.corner_search` (the
 smallest rounding that holds the rate, found continuously).
 
 Search before failing (:func:`screen_motion`, :func:`alternatives`): a motion is screened cheaply
@@ -24,7 +24,7 @@ import numpy as np
 
 from robotpolish.cell.spec import Cell
 from robotpolish.model.scene import CellModel, build_cell_model
-from robotpolish.planning.corners import CornerRounding, choose_corners
+from robotpolish.planning.corners import CornerRounding, ProbeRequest, SolveRequest, corner_search
 from robotpolish.planning.ik import (
     CellIK,
     IKOptions,
@@ -112,38 +112,42 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
     loop_time = cell.process.loop_time
     cb = (lambda d, n: progress("IK", d, n)) if progress else None
 
-    def solve(corner, only=None, previous=None):
+    def solve(request: SolveRequest, previous):
         t = time.perf_counter()
-        tp = build_toolpath(cell, corner=corner)
+        tp = build_toolpath(cell, corner=request.corner)
         secs["toolpath"] = secs.get("toolpath", 0.0) + time.perf_counter() - t
         t = time.perf_counter()
-        if previous is None:
+        if not request.again:
             jp = solve_toolpath(cm, tp, loop_time=loop_time, progress=cb, ik=ik, executor=executor)
         else:  # these passes (default: all) again, from their previous solution; the others as they were
-            passes = list(previous[1].passes)
-            todo = [(k, p, passes[k], passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes)
-                    if only is None or p.index in only]
-            dt = loop_time / tp.samples_per_loop
-            half = len(todo) // 2 if executor is not None and executor.workers > 1 and len(todo) > 1 else 0
-            call = executor.submit(_resolve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
-            done = _resolve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
-            for (k, _, _, _), pj in zip(todo[half:] + todo[:half], done):
-                passes[k] = pj
-            jp = replace(previous[1], passes=tuple(passes))
+            jp = _solve_again(ik, tp, previous[1], request.only, loop_time, executor)
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return tp, jp
 
-    def probe(geometry, pj, u0, u1):
+    def probe(request: ProbeRequest):
         t = time.perf_counter()
         spl = cell.pattern.samples_per_loop
-        i0, i1 = int(round(u0 * spl)), int(round(u1 * spl))
-        e = geometry.evaluate(np.arange(i0, i1 + 1) / spl)
+        pj = request.pass_joints
+        i0, i1 = int(round(request.u0 * spl)), int(round(request.u1 * spl))
+        e = request.geometry.evaluate(np.arange(i0, i1 + 1) / spl)
         x_ref = ik.tcp_poses(pj.q[i0][None])[1][0, :, 0]  # keep the spindle roll of pj
         Q, _ = ik.follow(e["positions"], e["axes"], x_ref, pj.q[i0], loop_time / spl)
         secs["ik"] = secs.get("ik", 0.0) + time.perf_counter() - t
         return e["u"], Q
 
-    tp, jp, corner = choose_corners(cell, solve, limits, probe)
+    # the corner loop: toolpath -> IK -> corners -> toolpath, until the corner search is done
+    search = corner_search(cell, limits)
+    request, solved = next(search), None
+    while True:
+        try:
+            if isinstance(request, ProbeRequest):
+                request = search.send(probe(request))
+            else:
+                solved = solve(request, solved)
+                request = search.send(solved)
+        except StopIteration as done:
+            tp, jp, corner = done.value
+            break
 
     t = time.perf_counter()
     ends = approach_configurations(cm, tp, jp, cell.process.approach, ik=ik)
@@ -167,6 +171,21 @@ def plan_motion(cell: Cell, *, cell_model: CellModel | None = None, progress=Non
     return Motion(cell, cm, tp, jp, tuple(ends), program, program.trajectory, reach, corner, limits, secs,
                   ik.options, transits=transits)
 
+
+
+def _solve_again(ik: CellIK, tp: Toolpath, previous: JointPath, only, loop_time: float, executor) -> JointPath:
+    """The passes of ``only`` (None: all) solved again on the toolpath ``tp``, each from its
+    previous solution, half of them on the executor's second core; the other passes as they were."""
+    passes = list(previous.passes)
+    todo = [(k, p, passes[k], passes[k - 1].q[-1] if k else ik.home) for k, p in enumerate(tp.passes)
+            if only is None or p.index in only]
+    dt = loop_time / tp.samples_per_loop
+    half = len(todo) // 2 if executor is not None and executor.workers > 1 and len(todo) > 1 else 0
+    call = executor.submit(_resolve_each, ik, todo[:half], dt, tp.samples_per_loop) if half else None
+    done = _resolve_each(ik, todo[half:], dt, tp.samples_per_loop) + (call.result() if call else [])
+    for (k, _, _, _), pj in zip(todo[half:] + todo[:half], done):
+        passes[k] = pj
+    return replace(previous, passes=tuple(passes))
 
 def _time(cell, cm, jp, ends, limits, transits, vias) -> TimedProgram:
     return time_program(jp, np.array([e.approach for e in ends]), np.array([e.retract for e in ends]),
