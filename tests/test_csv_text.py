@@ -1,30 +1,10 @@
-"""The text of every CSV and program (``format_rows``) is byte-identical to Python's ``%``, from the C
-formatter (``robotpolish/_ctext.c``) and from the numpy one it falls back to."""
-
-import os
+"""The text of every CSV and program (``format_rows``, drawn by numpy) is byte-identical to Python's ``%``."""
 
 import numpy as np
 import pytest
 
-from robotpolish.outputs.exporters import _common
-from robotpolish.outputs.exporters._common import format_rows
 from robotpolish.outputs.exporters.joint_csv import fixed_columns_text
-
-_C = _common._c_format_rows
-
-
-@pytest.fixture(params=["c", "numpy"], autouse=True)
-def engine(request, monkeypatch):
-    """Each test once with the C formatter and once with numpy's."""
-    if request.param == "c" and _C is None:
-        pytest.skip("robotpolish._ctext is not built (no C compiler at install): numpy formats the text")
-    monkeypatch.setattr(_common, "_c_format_rows", _C if request.param == "c" else None)
-    return request.param
-
-
-@pytest.mark.skipif(not os.environ.get("CI"), reason="CI builds the C formatter; elsewhere it may be missing")
-def test_the_c_formatter_is_built_in_ci():
-    assert _C is not None, "pip install -e . did not build robotpolish._ctext (see setup.py)"
+from robotpolish.outputs.exporters.number_text import format_rows
 
 SPECIAL = [0.0, -0.0, 0.5, -0.5, 1.5, 2.5, 99.5, -99.5, 0.0009765625, -0.0009765625, 1e-12, -1e-12, 5e-7, 1.5e-6,
            1 / 3, 9.9999999995, 9.9999999994999, 0.9999999995, 123456789.123456789, 4503599627.3705, 1e14,

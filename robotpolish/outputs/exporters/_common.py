@@ -5,8 +5,7 @@ step ``k`` (``k = 1 .. m-1``) moves to sample ``k`` in ``dt[k] = t[k] - t[k-1]``
 Splitting cuts the list of steps into consecutive pieces, so the pieces join with neither a
 gap nor a repeated point.
 
-Number formatting is vectorised: one ``%`` format over the whole array (the format string
-repeated once per row) runs in C, about 0.2 s for 100k rows of 7 numbers.
+The numbers' text is :func:`~robotpolish.outputs.exporters.number_text.format_rows`.
 """
 
 from __future__ import annotations
@@ -14,7 +13,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import re
 import textwrap
 import unicodedata
 from dataclasses import dataclass
@@ -25,11 +23,6 @@ import numpy as np
 from robotpolish.errors import ExportError
 from robotpolish.model.robots import RobotDefinition
 from robotpolish.planning.trajectory import Trajectory
-
-try:  # the C formatter, built at install (setup.py); without it, the same text from numpy
-    from robotpolish._ctext import format_rows as _c_format_rows
-except ImportError:  # pragma: no cover - an install without a C compiler
-    _c_format_rows = None
 
 logger = logging.getLogger(__name__)
 
@@ -215,149 +208,6 @@ def split_steps(m: int, limit: int, link: np.ndarray | None = None) -> list[tupl
         pieces.append((s, e))
         s = e
     return pieces
-
-
-#: a table with a value this large (in magnitude) is formatted by Python's ``%``: its text could run
-#: to hundreds of digits; below it, :func:`format_rows` (and ``joint_csv.fixed_columns_text``) format each value by
-#: integer arithmetic where ``|value| * 10^digits`` is an exact float64 integer (below ~2e15) away
-#: from a rounding tie, and by Python otherwise
-_EXACT_LIMIT = 2.0 ** 52
-_POW10 = 10 ** np.arange(19, dtype=np.int64)
-#: the four ASCII digits of 0 ... 9999
-_DIGITS4 = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode("ascii"), np.uint32)
-
-
-def _digits(v: np.ndarray, count: int) -> np.ndarray:
-    """(count, N) ASCII digits of the integers ``v`` (N,) >= 0 (below 10^16), leading zeros, the last
-    ``count`` digits, one row per digit position: four at a time from a table, indexed by the
-    remainders of divisions by scalars (which numpy does without a division instruction)."""
-    groups = -(-count // 4)
-    words = np.empty((groups, len(v)), np.uint32)
-    for g in range(min(groups, 4)):
-        q = v // 10000
-        words[groups - 1 - g] = np.take(_DIGITS4, v - q * 10000)
-        v = q
-    words[: max(groups - 4, 0)] = _DIGITS4[0]
-    rows = words.view(np.uint8).reshape(groups, len(v), 4).transpose(0, 2, 1).reshape(4 * groups, len(v))
-    return rows[4 * groups - count:]
-
-
-def _fields(x: np.ndarray, digits: int | None, separator: int) -> tuple[np.ndarray, np.ndarray]:
-    """The values ``x`` (N,) formatted alike, each followed by the character ``separator``:
-    ``(chars, keep)`` (w, N) uint8 and bool, one row per character position, the fields
-    right-aligned and ``keep`` True on their characters. Each field equals Python's
-    ``"%.<digits>f" % value`` (``"%d" % value`` for ``digits`` None).
-
-    Integer arithmetic on ``round(|x| * 10^digits)``; where the float product is within its rounding
-    error of a half (the exact decimal rounding could go either way) and where ``x`` is not finite,
-    the value is formatted by Python instead. Every operation runs along all N values at once.
-    """
-    d = 0 if digits is None else int(digits)
-    frac = d + 1 if d else 0  # point and fraction
-    finite = np.isfinite(x)
-    xf = np.where(finite, x, 0.0)
-    if digits is None:  # %d truncates towards zero; no sign on a zero
-        y = np.abs(np.trunc(xf))
-        neg = np.trunc(xf) < 0
-        exact = finite
-    else:
-        y = np.abs(xf) * float(10 ** d)  # 10^d exact for d <= 22
-        neg = np.signbit(x) & ~np.isnan(x)
-        # |y - the exact product| <= half a unit in the last place <= 2^-53 y
-        exact = finite & (np.abs(y - np.floor(y) - 0.5) > 2.3e-16 * y)
-    a = np.rint(np.where(exact, y, 0.0)).astype(np.int64)
-    ip = a // 10 ** d
-    nd = np.ones(ip.shape, np.int64)  # integer digits
-    for p in _POW10[1: int(np.searchsorted(_POW10, ip.max(), side="right"))]:
-        nd += ip >= p
-    other = np.flatnonzero(~exact)
-    texts = [("%d" if digits is None else f"%.{d}f") % v for v in x[other].tolist()]
-    w = max([1 + int(nd.max()) + frac, *(len(t) for t in texts)])  # sign, integer digits, fraction
-    w_int = w - 1 - frac
-    chars = np.empty((w + 1, len(x)), np.uint8)
-    chars[0] = 48
-    chars[1: 1 + w_int] = _digits(ip, w_int)
-    if d:
-        chars[1 + w_int] = 46  # "."
-        chars[2 + w_int: w] = _digits(a - ip * 10 ** d, d)
-    chars[w] = separator
-    start = w - (neg + nd + frac)
-    i = np.flatnonzero(neg & exact)
-    chars[start[i], i] = 45  # "-"
-    if texts:
-        chars[:w, other] = np.frombuffer("".join(t.rjust(w) for t in texts).encode("ascii"), np.uint8).reshape(-1, w).T
-        start[other] = w - np.array([len(t) for t in texts])
-    keep = np.ones((w + 1, len(x)), bool)
-    first = int(start.max())  # every field has its characters from there on
-    np.greater_equal(np.arange(first)[:, None], start[None, :], out=keep[:first])
-    return chars, keep
-
-
-#: the conversions :func:`format_rows` draws itself: ``%.<digits>f``, ``%f`` (6 digits) and ``%d``
-_SPEC = re.compile(r"%(?:\.(\d+))?([fd])|%%|%")
-
-
-def _row_parts(row_format: str):
-    """``row_format`` as literal byte strings and field digits (None for ``%d``), or None when it
-    holds a conversion :func:`format_rows` leaves to Python (a width, a flag, another type)."""
-    parts, at = [], 0
-    for m in _SPEC.finditer(row_format):
-        parts.append(row_format[at:m.start()].encode("ascii"))
-        at = m.end()
-        if m.group(0) == "%%":
-            parts.append(b"%")
-        elif m.group(2) is None:
-            return None
-        else:
-            parts.append(None if m.group(2) == "d" else int(m.group(1) or 6))
-    parts.append(row_format[at:].encode("ascii"))
-    return parts
-
-
-def format_rows(row_format: str, columns: np.ndarray) -> str:
-    """Every row of ``columns`` formatted with ``row_format``, byte-identical to Python's ``%``.
-
-    ``%.<digits>f`` and ``%d`` fields are written by the C formatter built at install
-    (``robotpolish/_ctext.c``: one loop over the values, integer digits where exact, printf near a
-    rounding tie), else drawn as character matrices in a few array operations per column
-    (:func:`_fields`, correctly rounded; values near a rounding tie, NaN and inf go through
-    Python); a format with other conversions, non-ASCII text or huge values is one C-level ``%``.
-    """
-    columns = np.asarray(columns, dtype=float)
-    if columns.ndim == 1:
-        columns = columns[:, None]
-    n = len(columns)
-    if n == 0:
-        return ""
-    parts = _row_parts(row_format) if row_format.isascii() else None
-    if parts is not None and _c_format_rows is not None:
-        text = _c_format_rows(parts, np.ascontiguousarray(columns))
-        if text is not None:
-            return text
-    return _numpy_format_rows(row_format, columns, parts)
-
-
-def _numpy_format_rows(row_format: str, columns: np.ndarray, parts) -> str:
-    """:func:`format_rows` by numpy (``parts``: :func:`_row_parts`), where the C formatter is not
-    built or leaves the table to Python."""
-    n = len(columns)
-    fields = [p for p in (parts or []) if not isinstance(p, bytes)]
-    if (parts is None or len(fields) != columns.shape[1]
-            or np.abs(columns[np.isfinite(columns)]).max(initial=0.0) >= _EXACT_LIMIT):
-        return (row_format * n) % tuple(columns.ravel().tolist())
-    chars, keep, j = [], [], 0
-    for p in parts:
-        if isinstance(p, bytes):
-            if p:
-                chars.append(np.broadcast_to(np.frombuffer(p, np.uint8)[:, None], (len(p), n)))
-                keep.append(np.ones((len(p), n), bool))
-            continue
-        c, k = _fields(columns[:, j], p, 0)
-        chars.append(c[:-1])
-        keep.append(k[:-1])
-        j += 1
-    C, K = np.vstack(chars).T, np.vstack(keep).T  # (n, characters) in row order
-    return C[K].tobytes().decode("ascii")
 
 
 def safe_joint_speed(robot: RobotDefinition, fraction: float = 0.1) -> tuple[float, float]:

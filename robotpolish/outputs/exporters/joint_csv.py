@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from robotpolish.model.robots import RobotDefinition
-from robotpolish.outputs.exporters._common import ProgramInfo, format_rows, write_all
+from robotpolish.outputs.exporters._common import ProgramInfo, write_all
+from robotpolish.outputs.exporters.number_text import format_rows
 from robotpolish.planning.trajectory import Trajectory
 
 LANGUAGE = None  # any robot

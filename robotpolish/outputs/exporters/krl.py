@@ -68,7 +68,6 @@ from robotpolish.outputs.exporters._common import (
     check_on_clock,
     comment_lines,
     controller_joints,
-    format_rows,
     longest_pass_time,
     on_clock,
     rest_cuts,
@@ -76,6 +75,7 @@ from robotpolish.outputs.exporters._common import (
     write_all,
 )
 from robotpolish.outputs.exporters.controller import TOLERANCE, _round_as_written, deviation, spline_path
+from robotpolish.outputs.exporters.number_text import format_rows
 from robotpolish.planning.trajectory import Trajectory
 
 LANGUAGE = "krl"

@@ -63,7 +63,6 @@ from robotpolish.outputs.exporters._common import (
     clock_step,
     comment_lines,
     controller_joints,
-    format_rows,
     on_clock,
     piece_names,
     rest_cuts,
@@ -71,6 +70,7 @@ from robotpolish.outputs.exporters._common import (
     write_all,
 )
 from robotpolish.outputs.exporters.controller import TOLERANCE, _round_as_written, blend_path, deviation
+from robotpolish.outputs.exporters.number_text import format_rows
 from robotpolish.planning.trajectory import Trajectory
 
 LANGUAGE = "rapid"

@@ -56,7 +56,6 @@ from robotpolish.outputs.exporters._common import (
     clock_step,
     comment_lines,
     controller_joints,
-    format_rows,
     on_clock,
     safe_joint_speed,
     step_times,
@@ -70,6 +69,7 @@ from robotpolish.outputs.exporters.controller import (
     servoj_feedforward,
     servoj_path,
 )
+from robotpolish.outputs.exporters.number_text import format_rows
 from robotpolish.planning.trajectory import Trajectory
 
 LANGUAGE = "urscript"
