@@ -35,7 +35,7 @@ from robotpolish.analysis import (
     steady_range,
     surface_grid,
 )
-from robotpolish.analysis.densities import CDF_BINS, _reference_periodic, _segment_histogram, _segments, _windows
+from robotpolish.analysis.densities import CDF_BINS, _segment_histogram, _segments, _windows, reference_periodic
 from robotpolish.analysis.motion import _carrier_table, _interp_rows
 from robotpolish.planning.toolpath import build_toolpath
 
@@ -363,7 +363,7 @@ def test_periodic_coverage_cdf_equals_the_unfolded_histogram(tmp_path):
             -1, CDF_BINS).sum(0)
     Fp = np.cumsum(Fp) / np.sum(Fp)
     fine = np.linspace(0, a, CDF_BINS + 1)
-    ideal = np.concatenate([[0], np.cumsum(_reference_periodic("spade", R, a, 0.0, fine) * np.diff(fine))])
+    ideal = np.concatenate([[0], np.cumsum(reference_periodic("spade", R, a, 0.0, fine) * np.diff(fine))])
     ks = np.max(np.abs(Fp - ideal))
     assert ks > 1e-4  # a real distance, not the identity
     assert kin.metrics["coverage_ks"] == pytest.approx(ks, rel=1e-9)

@@ -131,7 +131,7 @@ def periodic_cv(kind: str, R: float, a: float, corner: float = 0.0) -> float:
     feed: the one estimator of the headline ``coverage_cv`` and of the feed advice (the density is
     singular where ``U1`` reverses, so the bin count is fixed and stated)."""
     edges = np.linspace(0, a, COVER_BINS_PER_FEED + 1)
-    return cv(_reference_periodic(kind, R, a, corner, edges))
+    return cv(reference_periodic(kind, R, a, corner, edges))
 
 
 def _ks(F, G) -> float:
@@ -147,8 +147,11 @@ def _reference_half_loop(kind, R, a, corner, edges):
     return h / np.diff(edges)
 
 
-def _reference_periodic(kind, R, a, corner, edges):
-    """Bin averages [1/m] of the ideal periodic covering density of ``U1 mod a`` (``edges`` on ``[0, a]``)."""
+def reference_periodic(kind: str, R: float, a: float, corner: float, edges: np.ndarray) -> np.ndarray:
+    """Bin averages [1/m] of the ideal periodic covering density of ``U1 mod a``: the pattern
+    ``kind`` of radius ``R`` [m], advance ``a`` [m] per loop and corner radius ``corner`` [m],
+    over the bins ``edges`` [m] on ``[0, a]`` (what a perfectly timed pass would give, drawn
+    beside the measured density)."""
     n = 32768
     u = np.linspace(0, 1, n + 1)
     U1, _ = pattern_uv(kind, u, R, a, corner)
@@ -288,7 +291,7 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
         coverage_cv = coverage_mm = float("nan")
         cover_edges, cover_curve, cover_pass = np.array([0.0, a]), np.array([np.nan]), int(coords.pass_index[0])
     periodic = _normalise(per_sum, per_edges)
-    periodic_ref = _reference_periodic(kind, R, a, corner, per_edges)
+    periodic_ref = reference_periodic(kind, R, a, corner, per_edges)
 
     # 2D (U1, U2) density of the steady loops of one pass, for figures (segments subdivided)
     m = coords.pass_index[i] == cover_pass
@@ -315,8 +318,8 @@ def kinematic_densities(coords: PatternCoordinates, geometries, loop_time: float
     Fs = np.concatenate([[0], np.cumsum(_segment_histogram(coords.U2[i], coords.U2[j], dtseg, fine))])
     Fs = Fs / Fs[-1] if Fs[-1] > 0 else Fs * np.nan
     fine_p = np.linspace(0, a, CDF_BINS + 1)
-    per_ideal = _reference_periodic(kind, R, a, 0.0, per_edges)
-    Fp_ideal = np.concatenate([[0], np.cumsum(_reference_periodic(kind, R, a, 0.0, fine_p) * np.diff(fine_p))])
+    per_ideal = reference_periodic(kind, R, a, 0.0, per_edges)
+    Fp_ideal = np.concatenate([[0], np.cumsum(reference_periodic(kind, R, a, 0.0, fine_p) * np.diff(fine_p))])
     # realized U1 mod a over the steady ranges, fine bins: each pass's segments cut to its range and
     # folded onto one feed from the range's start (one histogram for all passes, a few feeds wide)
     f0, f1, fw = [], [], []

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotpolish.analysis.densities import _reference_periodic
+from robotpolish.analysis.densities import reference_periodic
 from robotpolish.planning.patterns import covering_density, pattern_uv, wear_density
 from robotpolish.runtime.heavy import pyplot
 
@@ -400,7 +400,7 @@ def analysis_figures(analysis) -> list[Figure]:
     pe = kin.periodic_edges
     axs[1].stairs(kin.periodic / mm, pe * mm, fill=True, alpha=0.5, label="measured")
     axs[1].stairs(kin.periodic_ref / mm, pe * mm, color="k", label="analytic (periodic sum), this rounding")
-    axs[1].stairs(_reference_periodic(analysis.pattern, R, a, 0.0, pe) / mm, pe * mm, color="k", ls="--", lw=0.8,
+    axs[1].stairs(reference_periodic(analysis.pattern, R, a, 0.0, pe) / mm, pe * mm, color="k", ls="--", lw=0.8,
                   label="the paper's ideal (sharp corners)")
     axs[1].set_ylim(0, None)
     axs[1].set(xlabel="U1 mod a [mm]", ylabel="density [1/mm]")
