@@ -126,3 +126,24 @@ def test_figures_are_png_bytes_of_their_size(standard):
     assert set(figs) == {f"spade-{k}.png" for k in ("pattern", "wear", "covering", "covering2d")}
     assert _png_size(figs["spade-wear.png"].png) == (770, 440)
     assert _png_size(figs["spade-covering.png"].png) == (1210, 440)  # 11 x 4 in
+
+
+def test_report_escapes_every_text_it_shows(tmp_path, program, standard):
+    """Names, check details and advice are text on the page, never markup (jinja2 autoescaping)."""
+    from dataclasses import replace
+
+    cell, toolpath, cm, traj, limits, metrics = program
+    hostile = '<script>alert("x")</script>'
+    report = {"checks": {"collision": {"ok": False, "details": {"first": {"message": f"pair {hostile}"},
+                                                                 "pairs": [hostile, {"a & b": 1.5}]}}},
+              "advice": [f"advice {hostile}"]}
+    path = write_report(tmp_path, cell=replace(cell, name=f"cell {hostile}"), report=report, trajectory=traj,
+                        limits=limits, metrics={f"m {hostile}": 2.0}, standard=standard)
+    text = path.read_text()
+    assert "<script>" not in text
+    escaped = html.escape(hostile, quote=False)
+    # the title, the heading, the cell table, the headline, the details (its message and its list), the
+    # advice and the metric
+    assert text.count(escaped.replace('"', "&#34;")) == 8
+    assert "<td>a &amp; b</td><td>1.5</td>" in text
+    assert "<li>… and" not in text and 'class="fail"' in text

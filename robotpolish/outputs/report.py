@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import html
 import logging
 import math
 import os
@@ -21,24 +20,12 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from robotpolish.outputs.figures import Figure, joint_figures
+from robotpolish.outputs.pages import render_page
 
 log = logging.getLogger(__name__)
 
 
-# --------------------------------------------------------------------------- HTML
-
-
-_CSS = """
-body { font: 14px/1.45 system-ui, sans-serif; margin: 1.5em auto; max-width: 1150px; color: #222; padding: 0 1em; }
-h1 { font-size: 22px; margin-bottom: 0.2em; } h2 { font-size: 17px; margin-top: 1.6em; border-bottom: 1px solid #ddd; }
-table { border-collapse: collapse; margin: 0.5em 0; } td, th { padding: 3px 10px; border-bottom: 1px solid #eee;
-text-align: left; vertical-align: top; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
-.ok { background: #e3f4e1; color: #1b5e20; } .fail { background: #fde3e1; color: #b71c1c; }
-.badge { display: inline-block; padding: 2px 10px; border-radius: 3px; font-weight: 600; }
-.banner { padding: 8px 14px; border-radius: 4px; font-weight: 600; margin: 0.8em 0; }
-figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #eee; }
-figcaption { font-size: 13px; color: #555; } pre { white-space: pre-wrap; margin: 0; font-size: 12px; }
-"""
+# --------------------------------------------------------------------------- page values
 
 
 def _fmt(v) -> str:
@@ -56,22 +43,22 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _details(d) -> str:
-    """A check's ``details`` as HTML: a list, a dict as a small table, text as text."""
-    esc = html.escape
-    if d is None or d == "" or d == [] or d == {}:
-        return ""
-    nested = lambda x: isinstance(x, (Mapping, list, tuple))
+def _details(d) -> dict:
+    """A check's ``details`` as a node of the page's details tree (``report.html``'s ``details``
+    macro): a mapping as a small table, a list as a list (its first 30 items), text as text;
+    ``kind`` "empty" for nothing to show."""
+    if d is None or (isinstance(d, (str, Mapping, list, tuple)) and len(d) == 0):
+        return {"kind": "empty", "text": ""}
     if isinstance(d, Mapping):
-        rows = "".join(f"<tr><td>{esc(str(k))}</td><td>{_details(v) if nested(v) else esc(_fmt(v))}</td></tr>"
-                       for k, v in d.items())
-        return f"<table>{rows}</table>"
+        return {"kind": "table", "rows": [(str(k), _detail_value(v)) for k, v in d.items()]}
     if isinstance(d, (list, tuple)):
-        items = list(d)
-        more = f"<li>… and {len(items) - 30} more</li>" if len(items) > 30 else ""
-        return "<ul>" + "".join(f"<li>{_details(x) if nested(x) else esc(_fmt(x))}</li>"
-                                for x in items[:30]) + more + "</ul>"
-    return f"<pre>{esc(_fmt(d))}</pre>"
+        return {"kind": "list", "entries": [_detail_value(x) for x in d[:30]], "more": max(len(d) - 30, 0)}
+    return {"kind": "pre", "text": _fmt(d)}
+
+
+def _detail_value(v) -> dict:
+    """A value inside a table or a list: nested ones as their own node, the others as text."""
+    return _details(v) if isinstance(v, (Mapping, list, tuple)) else {"kind": "text", "text": _fmt(v)}
 
 
 def _summary_rows(cell, trajectory, report: Mapping) -> list[tuple[str, str]]:
@@ -152,34 +139,15 @@ def _headline(name: str, ok: bool, details) -> str:
     return ""
 
 
-def _checks_html(checks: Mapping) -> str:
-    esc = html.escape
-    if not checks:
-        return "<p>No checks were run.</p>"
+def _check_rows(checks: Mapping) -> list[dict]:
+    """One row per check: its CSS class, PASS/FAIL, name, headline and details tree."""
     rows = []
     for name, c in checks.items():
         ok = bool(c.get("ok")) if isinstance(c, Mapping) else bool(c)
-        cls, word = ("ok", "PASS") if ok else ("fail", "FAIL")
         details = c.get("details") if isinstance(c, Mapping) else None
-        det = _details(details) if details is not None else ""
-        head = esc(_headline(str(name), ok, details))
-        rows.append(f'<tr class="{cls}"><td><span class="badge {cls}">{word}</span></td><td>{esc(str(name))}</td>'
-                    f"<td>{head}<details><summary>all figures</summary>{det}</details></td></tr>")
-    return "<table><tr><th>result</th><th>check</th><th>details</th></tr>" + "".join(rows) + "</table>"
-
-
-def _advice_html(report: Mapping) -> str:
-    advice = report.get("advice") or []
-    if not advice:
-        return ""
-    return "<h2>Advice</h2><ul>" + "".join(f"<li>{html.escape(str(a))}</li>" for a in advice) + "</ul>"
-
-
-def _metrics_html(metrics: Mapping) -> str:
-    esc = html.escape
-    rows = "".join(f'<tr><td>{esc(str(k))}</td><td class="num">{esc(_fmt(v))}</td></tr>' for k, v in metrics.items()
-                   if not isinstance(v, (Mapping, list, tuple)))
-    return f'<table id="metrics"><tr><th>metric</th><th>value</th></tr>{rows}</table>'
+        rows.append({"css": "ok" if ok else "fail", "word": "PASS" if ok else "FAIL", "name": str(name),
+                     "headline": _headline(str(name), ok, details), "details": _details(details)})
+    return rows
 
 
 def _unique_names(figures: list[Figure]) -> list[str]:
@@ -220,7 +188,6 @@ def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics:
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    esc = html.escape
     if standard is None:
         standard = joint_figures(trajectory, limits, float(cell.process.loop_time))
     figs = [*standard, *figures]
@@ -230,26 +197,12 @@ def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics:
 
     checks = report.get("checks", {}) or {}
     ok = bool(report.get("ok", all(bool(c.get("ok")) if isinstance(c, Mapping) else bool(c) for c in checks.values())))
-    banner = ('<div class="banner ok">All checks passed.</div>' if ok else
-              '<div class="banner fail">A check failed: robot programs are not exported unless forced.</div>')
-    if report.get("forced"):
-        banner += '<div class="banner fail">Programs were exported UNVERIFIED (--force).</div>'
-    summary = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
-                      for k, v in _summary_rows(cell, trajectory, report))
-    fig_html = "".join(f'<figure><img src="{esc(name)}" alt="{esc(f.title)}"><figcaption>{esc(f.title)}</figcaption>'
-                       "</figure>" for f, name in zip(figs, names))
-    page = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>robotpolish report — {esc(cell.name)}</title>
-<style>{_CSS}</style></head><body>
-<h1>robotpolish report — {esc(cell.name)}</h1>
-{banner}
-<h2>Cell</h2><table>{summary}</table>
-<h2>Checks</h2>{_checks_html(checks)}
-{_advice_html(report)}
-<h2>Metrics</h2>{_metrics_html(metrics)}
-<h2>Figures</h2>{fig_html}
-</body></html>
-"""
+    page = render_page(
+        "report.html", cell_name=cell.name, ok=ok, forced=bool(report.get("forced")),
+        summary=_summary_rows(cell, trajectory, report), checks=_check_rows(checks),
+        advice=[str(a) for a in report.get("advice") or []],
+        metrics=[(str(k), _fmt(v)) for k, v in metrics.items() if not isinstance(v, (Mapping, list, tuple))],
+        figures=[{"src": name, "title": f.title} for f, name in zip(figs, names)])
     path = out_dir / "report.html"
     tmp = out_dir / "report.html.part"
     tmp.write_text(page, encoding="utf-8")

@@ -26,8 +26,6 @@ from __future__ import annotations
 import base64
 import copy
 import csv
-import html
-import io
 import itertools
 import json
 import logging
@@ -45,6 +43,7 @@ from robotpolish.cell.loader import read_yaml
 from robotpolish.errors import CellError, RobotpolishError
 from robotpolish.outputs.figures import sweep_figure
 from robotpolish.outputs.folder import check_output, output_dir
+from robotpolish.outputs.pages import render_page
 from robotpolish.pipeline import load_cell, plan
 from robotpolish.runtime import heavy
 from robotpolish.runtime.executors import one_blas_thread
@@ -443,32 +442,20 @@ def sweep(cell_path, sets: Iterable[tuple[str, list]], out, *, engine: str = "au
 
 
 def _sweep_html(result: SweepResult, cell_path: Path, columns: list[str], fig) -> str:
-    img = base64.b64encode(fig.png).decode()
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
-    body = io.StringIO()
+    """The ``sweep.html`` page: what was swept, the Pareto figure embedded, one table row per variant
+    (green when it passes every check), its cell file linked."""
+    rows = []
     for r in result.rows:
-        cls = "ok" if r.get("ok") else "bad"
         cells = []
         for c in columns:
             v = r.get(c)
-            if c == "cell":
-                cells.append(f'<td><a href="{html.escape(str(v))}">{html.escape(str(v))}</a></td>')
-            elif isinstance(v, float):
-                cells.append(f"<td>{v:.4g}</td>" if np.isfinite(v) else "<td></td>")
+            if isinstance(v, float):
+                text = f"{v:.4g}" if np.isfinite(v) else ""
             else:
-                cells.append(f"<td>{html.escape(_text(v))}</td>")
-        body.write(f'<tr class="{cls}">{"".join(cells)}</tr>\n')
-    return f"""<!doctype html>
-<html><head><meta charset="utf-8"><title>robotpolish sweep: {html.escape(cell_path.name)}</title>
-<style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse;font-size:12px}}
-td,th{{border:1px solid #ccc;padding:2px 5px;text-align:right}} tr.bad{{background:#fbe3e1}}
-tr.ok{{background:#e6f4ea}}</style></head><body>
-<h1>Sweep of {html.escape(str(cell_path))}</h1>
-<p>{len(result.rows)} variants of {html.escape(", ".join(result.keys))}; {result.ok} pass every check.
-Engine: {result.engine} ({result.workers} workers), {result.seconds:.1f} s of planning. Each row's cell file
-replans it alone: <code>robotpolish plan cells/vNNN.yaml -o OUT</code>.</p>
-<figure><img src="data:image/png;base64,{img}" alt="{html.escape(fig.title)}">
-<figcaption>{html.escape(fig.title)}</figcaption></figure>
-<table><tr>{head}</tr>
-{body.getvalue()}</table></body></html>
-"""
+                text = _text(v)
+            cells.append({"text": text, "href": str(v) if c == "cell" else None})
+        rows.append({"css": "ok" if r.get("ok") else "bad", "cells": cells})
+    return render_page("sweep.html", cell_name=cell_path.name, cell_path=str(cell_path), variants=len(result.rows),
+                       keys=", ".join(result.keys), passed=result.ok, engine=result.engine, workers=result.workers,
+                       seconds=result.seconds, figure_png=base64.b64encode(fig.png).decode(), figure_title=fig.title,
+                       columns=columns, rows=rows)
