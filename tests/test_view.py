@@ -132,7 +132,7 @@ def test_frame_times_caps_rate_and_count():
 
 
 def test_page_size_grows_slowly_with_frames(program, tmp_path):
-    """The page is the viewer script + meshes (~3 MB) + about 0.3 kB per frame (base64)."""
+    """The page is the viewer script + meshes (~3.8 MB: meshcat's 32-bit indices) + about 0.3 kB per frame (base64)."""
     cell, toolpath, cm, traj, *_ = program
     sizes = {}
     for n in (50, 1000):

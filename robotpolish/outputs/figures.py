@@ -572,9 +572,10 @@ def placement_figure(cells: list[dict], *, best: dict | None, units: str, moved:
             i, j = ys.index(c["y"]), xs.index(c["x"])
             if c.get("loop_time") is not None:
                 Z[i, j] = c["loop_time"]
-            if c.get("why") is not None:
-                ax.text(c["x"], c["y"], PLACEMENT_CODES.get(c.get("why"), "?"), ha="center", va="center",
-                        fontsize=8, color="#b03a2e" if c.get("why") != "not screened" else "#777777")
+            why = c.get("why")
+            if why is not None:
+                ax.text(c["x"], c["y"], PLACEMENT_CODES.get(why, "?"), ha="center", va="center",
+                        fontsize=8, color="#b03a2e" if why != "not screened" else "#777777")
         if len(xs) > 1 or len(ys) > 1:
             mesh = ax.pcolormesh(xs, ys, Z, shading="nearest", cmap="viridis_r", vmin=vmin, vmax=vmax)
         else:

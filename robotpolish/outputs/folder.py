@@ -171,3 +171,13 @@ def read_toolpath_csv(path: Path) -> dict:
     """Read ``toolpath.csv`` back: arrays ``pass``, ``u``, ``positions`` (n, 3), ``axes`` (n, 3)."""
     a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return {"pass": a[:, 0].astype(int), "u": a[:, 1], "positions": a[:, 2:5], "axes": a[:, 5:8]}
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through ``<name>.part`` and a rename, so that no reader
+    ever sees half a page; returns ``path``."""
+    path = Path(path)
+    part = path.with_name(path.name + ".part")
+    part.write_text(text, encoding="utf-8")
+    os.replace(part, path)
+    return path

@@ -20,6 +20,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from robotpolish.outputs.figures import Figure, joint_figures
+from robotpolish.outputs.folder import write_text
 from robotpolish.outputs.pages import render_page
 
 log = logging.getLogger(__name__)
@@ -203,9 +204,6 @@ def write_report(out_dir, *, cell, report: Mapping, trajectory, limits, metrics:
         advice=[str(a) for a in report.get("advice") or []],
         metrics=[(str(k), _fmt(v)) for k, v in metrics.items() if not isinstance(v, (Mapping, list, tuple))],
         figures=[{"src": name, "title": f.title} for f, name in zip(figs, names)])
-    path = out_dir / "report.html"
-    tmp = out_dir / "report.html.part"
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, path)
+    path = write_text(out_dir / "report.html", page)
     log.info("report: %s (%d figures)", path, len(figs))
     return path

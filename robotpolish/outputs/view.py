@@ -33,8 +33,6 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import html
-import importlib.util
 import io
 import logging
 import math
@@ -42,7 +40,6 @@ import os
 import re
 import subprocess
 import sys
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, NamedTuple
@@ -51,8 +48,10 @@ import coal
 import numpy as np
 import pinocchio as pin
 import umsgpack
+from scipy.spatial.transform import Rotation
 
-from robotpolish.errors import RobotpolishError
+from robotpolish.outputs.folder import write_text
+from robotpolish.outputs.pages import render_page
 from robotpolish.runtime.heavy import meshcat
 
 log = logging.getLogger(__name__)
@@ -87,85 +86,67 @@ class Marker(NamedTuple):
 # --------------------------------------------------------------------------- commands
 
 
-class _Command:
+class _Command(NamedTuple):
     """A lowered meshcat command (a plain dict) that ``ViewerWindow.send`` accepts."""
 
-    __slots__ = ("data",)
-
-    def __init__(self, data: dict):
-        self.data = data
+    data: dict
 
     def lower(self) -> dict:
         return self.data
 
 
-def _uuid() -> str:
-    return str(uuid.uuid4())
+def _path(path: str):
+    """A scene path ``/a/b`` as meshcat's ``Path``."""
+    return meshcat().path.Path(tuple(p for p in path.split("/") if p))
 
 
-def _packed(a: np.ndarray, dtype) -> dict:
-    """A numpy array as a three.js BufferAttribute with a msgpack typed-array extension."""
-    codes = {np.dtype(np.float32): ("Float32Array", 0x17), np.dtype(np.uint16): ("Uint16Array", 0x14),
-             np.dtype(np.uint32): ("Uint32Array", 0x16)}
-    a = np.ascontiguousarray(a, dtype=dtype)
-    name, code = codes[a.dtype]
-    return {"itemSize": a.shape[1] if a.ndim == 2 else 1, "type": name,
-            "array": umsgpack.Ext(code, a.tobytes()), "normalized": False}
+def _set_object(path: str, obj) -> dict:
+    """set_object of a meshcat object (``geometry.Mesh``, ``Line``, ...) at ``path``, lowered."""
+    return meshcat().commands.SetObject(obj, path=_path(path)).lower()
 
 
-def _typed(a: np.ndarray) -> "object":
-    """A 1-D float32 array as a msgpack Float32Array extension (decoded as a typed array)."""
-    return umsgpack.Ext(0x17, np.ascontiguousarray(a, dtype=np.float32).tobytes())
+def _set_transform(path: str, M: np.ndarray) -> dict:
+    return meshcat().commands.SetTransform(np.asarray(M, float), _path(path)).lower()
+
+
+def _set_property(path: str, key: str, value) -> dict:
+    return meshcat().commands.SetProperty(key, value, _path(path)).lower()
 
 
 def _colour(rgba) -> tuple[int, float]:
+    """(0xRRGGBB, opacity) of an RGBA colour in [0, 1]."""
     r, g, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgba[:3])
     return (r << 16) | (g << 8) | b, float(rgba[3]) if len(rgba) > 3 else 1.0
 
 
-def _material(colour: int, opacity: float = 1.0, kind: str = "MeshPhongMaterial", **extra) -> dict:
-    m = {"uuid": _uuid(), "type": kind, "color": colour, "side": 2, "transparent": opacity < 1.0,
-         "opacity": opacity, "vertexColors": 0}
-    if kind == "MeshPhongMaterial":
-        m.update(reflectivity=0.5, shininess=30)
-    m.update(extra)
-    return m
+def _solid(geometry, colour: int, opacity: float = 1.0):
+    """A meshcat mesh of ``geometry`` in a Phong material, seen from both sides."""
+    g = meshcat().geometry
+    return g.Mesh(geometry, g.MeshPhongMaterial(color=colour, opacity=opacity, shininess=30))
 
 
-def _set_object(path: str, geometry: dict, material: dict, kind: str = "Mesh",
-                matrix: np.ndarray | None = None) -> dict:
-    M = np.eye(4) if matrix is None else matrix
-    return {
-        "type": "set_object",
-        "path": path,
-        "object": {
-            "metadata": {"version": 4.5, "type": "Object"},
-            "geometries": [geometry],
-            "materials": [material],
-            "object": {"uuid": _uuid(), "type": kind, "geometry": geometry["uuid"], "material": material["uuid"],
-                       "matrix": [float(x) for x in M.T.ravel()]},
-        },
-    }
+def _polyline(P: np.ndarray, colour: int, segments: bool = False):
+    """A meshcat line through the points ``P`` (n, 3) [m], or (``segments``) the segments between
+    their consecutive pairs."""
+    g = meshcat().geometry
+    kind = g.LineSegments if segments else g.Line
+    return kind(g.PointsGeometry(np.asarray(P, np.float32).T), g.LineBasicMaterial(color=colour))
 
 
-def _set_transform(path: str, M: np.ndarray) -> dict:
-    return {"type": "set_transform", "path": path, "matrix": [float(x) for x in np.asarray(M).T.ravel()]}
+class _TypedTrack(NamedTuple):
+    """An animation track of a node's property (``position``, ``quaternion``) with its frame times
+    [s] and values as float32 typed arrays: what meshcat's ``AnimationClip`` lowers (meshcat's own
+    ``AnimationTrack`` writes one key object per frame, several times the size)."""
 
+    name: str
+    kind: str
+    times: np.ndarray
+    values: np.ndarray
 
-def _set_property(path: str, key: str, value) -> dict:
-    return {"type": "set_property", "path": path, "property": key, "value": value}
-
-
-def _mesh_geometry(V: np.ndarray, F: np.ndarray) -> dict:
-    """Indexed triangle mesh: vertices (n, 3) [m] float32, faces (m, 3) uint16 when they fit."""
-    index_type = np.uint16 if len(V) < 65536 else np.uint32
-    return {"uuid": _uuid(), "type": "BufferGeometry",
-            "data": {"attributes": {"position": _packed(V, np.float32)}, "index": _packed(F.ravel(), index_type)}}
-
-
-def _line_geometry(P: np.ndarray) -> dict:
-    return {"uuid": _uuid(), "type": "BufferGeometry",
-            "data": {"attributes": {"position": _packed(P, np.float32)}}}
+    def lower(self) -> dict:
+        typed = lambda a: umsgpack.Ext(0x17, np.ascontiguousarray(a, dtype=np.float32).tobytes())
+        return {"name": f".{self.name}", "type": self.kind, "times": typed(self.times),
+                "values": typed(np.ravel(self.values))}
 
 
 # --------------------------------------------------------------------------- geometry
@@ -179,35 +160,25 @@ def _bvh_arrays(g) -> tuple[np.ndarray, np.ndarray]:
     return V, F.reshape(-1, 3)
 
 
-def _z_to_y() -> np.ndarray:
-    """meshcat (three.js) cylinders run along y; coal/URDF cylinders along z."""
-    R = np.eye(4)
-    R[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
-    return R
+#: meshcat (three.js) cylinders run along y; coal/URDF cylinders along z
+_Z_TO_Y = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
 
 
-def _geometry_object_command(path: str, go) -> dict | None:
-    """set_object for one Pinocchio geometry object (its own placement not included)."""
-    g = go.geometry
-    colour, opacity = _colour(go.meshColor)
-    mat = _material(colour, opacity)
-    scale = np.asarray(go.meshScale, dtype=float)
-    if isinstance(g, coal.Box):
-        size = [float(x) for x in 2.0 * np.asarray(g.halfSide)]
-        geom = {"uuid": _uuid(), "type": "BoxGeometry", "width": size[0], "height": size[1], "depth": size[2]}
-        return _set_object(path, geom, mat)
-    if isinstance(g, coal.Cylinder):
-        geom = {"uuid": _uuid(), "type": "CylinderGeometry", "radiusTop": float(g.radius),
-                "radiusBottom": float(g.radius), "height": float(2 * g.halfLength), "radialSegments": 48}
-        return _set_object(path, geom, mat, matrix=_z_to_y())
-    if isinstance(g, coal.Sphere):
-        geom = {"uuid": _uuid(), "type": "SphereGeometry", "radius": float(g.radius),
-                "widthSegments": 32, "heightSegments": 16}
-        return _set_object(path, geom, mat)
-    if isinstance(g, coal.BVHModelBase):
-        V, F = _bvh_arrays(g)
-        return _set_object(path, _mesh_geometry(V * scale, F), mat)
-    log.warning("view: geometry %s of type %s is not shown", go.name, type(g).__name__)
+def _visual(go):
+    """(meshcat geometry, its transform in the object's frame) of one Pinocchio geometry object,
+    or None for a shape the view does not draw."""
+    g = meshcat().geometry
+    shape = go.geometry
+    if isinstance(shape, coal.Box):
+        return g.Box([float(x) for x in 2.0 * np.asarray(shape.halfSide)]), np.eye(4)
+    if isinstance(shape, coal.Cylinder):
+        return g.Cylinder(float(2 * shape.halfLength), float(shape.radius)), _Z_TO_Y
+    if isinstance(shape, coal.Sphere):
+        return g.Sphere(float(shape.radius)), np.eye(4)
+    if isinstance(shape, coal.BVHModelBase):
+        V, F = _bvh_arrays(shape)
+        return g.TriangularMeshGeometry(V * np.asarray(go.meshScale, dtype=float), F), np.eye(4)
+    log.warning("view: geometry %s of type %s is not shown", go.name, type(shape).__name__)
     return None
 
 
@@ -257,35 +228,8 @@ def _joint_poses(model, data, Q: np.ndarray) -> np.ndarray:
 
 def _quaternions(R: np.ndarray) -> np.ndarray:
     """(k, 4) quaternions (x, y, z, w) of rotations (k, 3, 3), signs kept continuous (each one's
-    dot product with the one before it >= 0).
-
-    Eigen's ``Quaternion(R)`` (Shepperd: from the trace where it is positive, else from the largest
-    diagonal element), all rows at once.
-    """
-    R = np.asarray(R, float).reshape(-1, 3, 3)
-    n = len(R)
-    Q = np.empty((n, 4))
-    tr = np.trace(R, axis1=1, axis2=2)
-    pos = tr > 0
-    t = np.sqrt(np.maximum(tr[pos] + 1.0, 0.0))
-    Rp = R[pos]
-    Q[pos, 3] = 0.5 * t
-    Q[pos, 0] = (Rp[:, 2, 1] - Rp[:, 1, 2]) * (0.5 / t)
-    Q[pos, 1] = (Rp[:, 0, 2] - Rp[:, 2, 0]) * (0.5 / t)
-    Q[pos, 2] = (Rp[:, 1, 0] - Rp[:, 0, 1]) * (0.5 / t)
-    d = np.diagonal(R, axis1=1, axis2=2)
-    first = np.where(d[:, 1] > d[:, 0], 1, 0)
-    first = np.where(d[:, 2] > d[np.arange(n), first], 2, first)
-    for i in range(3):  # the largest diagonal element is R[i, i]
-        rows = np.flatnonzero(~pos & (first == i))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        Ri = R[rows]
-        t = np.sqrt(np.maximum(Ri[:, i, i] - Ri[:, j, j] - Ri[:, k, k] + 1.0, 0.0))
-        Q[rows, i] = 0.5 * t
-        h = 0.5 / np.where(t > 0, t, 1.0)
-        Q[rows, 3] = (Ri[:, k, j] - Ri[:, j, k]) * h
-        Q[rows, j] = (Ri[:, j, i] + Ri[:, i, j]) * h
-        Q[rows, k] = (Ri[:, k, i] + Ri[:, i, k]) * h
+    dot product with the one before it >= 0), so that the viewer interpolates the short way."""
+    Q = Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).as_quat()
     flips = np.einsum("ij,ij->i", Q[1:], Q[:-1]) < 0
     sign = np.cumprod(np.concatenate([[1.0], np.where(flips, -1.0, 1.0)]))
     return Q * sign[:, None]
@@ -318,15 +262,11 @@ class Scene:
 
 
 def _markers(markers) -> list[Marker]:
+    """The points to mark as :class:`Marker` (from markers, ``(position, label)`` pairs or dicts)."""
     out = []
     for m in markers or ():
-        if isinstance(m, Marker):
-            out.append(Marker(np.asarray(m.position, float).reshape(3), str(m.label)))
-        elif isinstance(m, dict):
-            out.append(Marker(np.asarray(m.get("position", m.get("point")), float).reshape(3), str(m.get("label", ""))))
-        else:
-            p, label = m
-            out.append(Marker(np.asarray(p, float).reshape(3), str(label)))
+        p, label = (m.get("position", m.get("point")), m.get("label", "")) if isinstance(m, dict) else m
+        out.append(Marker(np.asarray(p, float).reshape(3), str(label)))
     return out
 
 
@@ -347,9 +287,11 @@ def geometry_commands(cell_model) -> list[dict]:
     for go in vm.geometryObjects:
         j = int(go.parentJoint)
         path = f"{'/meshcat/cell' if j == 0 else joint_path[j]}/{_safe(go.name)}"
-        cmd = _geometry_object_command(path, go)
-        if cmd is not None:
-            cmds += [cmd, _set_transform(path, go.placement.homogeneous)]
+        shown = _visual(go)
+        if shown is not None:
+            geometry, own = shown
+            cmds += [_set_object(path, _solid(geometry, *_colour(go.meshColor))),
+                     _set_transform(path, go.placement.homogeneous @ own)]
     return cmds
 
 
@@ -393,23 +335,18 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
         cmds.append(_set_transform(tp_node, placement))
     for k, p in enumerate(toolpath.passes):
         colour = PASS_COLOURS[k % len(PASS_COLOURS)]
-        geom = _line_geometry(np.asarray(p.positions, float))
-        cmds.append(_set_object(f"{tp_node}/pass_{p.index}", geom,
-                                _material(colour, kind="LineBasicMaterial", linewidth=1), kind="Line"))
+        cmds.append(_set_object(f"{tp_node}/pass_{p.index}", _polyline(p.positions, colour)))
         scene.legend.append((f"pass {p.index}", colour))
     links = ~np.asarray(trajectory.pass_index >= 0)
     if links.any():
         segs = _link_segments(cell_model, trajectory)
         if len(segs):
-            cmds.append(_set_object(f"{tp_node}/links", _line_geometry(segs),
-                                    _material(LINK_MOVE_COLOUR, kind="LineBasicMaterial"), kind="LineSegments"))
+            cmds.append(_set_object(f"{tp_node}/links", _polyline(segs, LINK_MOVE_COLOUR, segments=True)))
             scene.legend.append(("link moves (TCP)", LINK_MOVE_COLOUR))
 
     for k, m in enumerate(scene.markers):
         path = f"/meshcat/markers/{k:03d}_{_safe(m.label)}"
-        geom = {"uuid": _uuid(), "type": "SphereGeometry", "radius": MARKER_RADIUS, "widthSegments": 16,
-                "heightSegments": 8}
-        cmds.append(_set_object(path, geom, _material(MARKER_COLOUR)))
+        cmds.append(_set_object(path, _solid(meshcat().geometry.Sphere(MARKER_RADIUS), MARKER_COLOUR)))
         M = np.eye(4)
         M[:3, 3] = m.position
         cmds.append(_set_transform(path, M))
@@ -432,8 +369,7 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
     shift[:3, 3] = -centre
     cmds += [_set_transform("/meshcat", shift), _set_transform("/Axes", shift),
              _set_property("/Grid", "visible", False)]
-    cmds.append(_set_object("/meshcat/cell/floor_grid", _line_geometry(_floor_grid(lo, hi)),
-                            _material(GRID_COLOUR, kind="LineBasicMaterial"), kind="LineSegments"))
+    cmds.append(_set_object("/meshcat/cell/floor_grid", _polyline(_floor_grid(lo, hi), GRID_COLOUR, segments=True)))
     d = np.asarray(CAMERA_DIRECTION, float)
     d = d / np.linalg.norm(d) * radius / math.sin(math.radians(CAMERA_FOV / 2)) * CAMERA_MARGIN
     # the camera node is rotated +90 deg about x (three.js y up): world (x, y, z) -> local (x, z, -y)
@@ -470,32 +406,23 @@ def _link_segments(cell_model, trajectory) -> np.ndarray:
 
 
 def _animation_command(joint_path: dict, poses: np.ndarray, times: np.ndarray) -> dict:
-    """set_animation: position and quaternion tracks per joint node, times in seconds (fps = 1)."""
-    tt = _typed(times)
-    animations = []
+    """set_animation: position and quaternion tracks per joint node, times in seconds (fps = 1),
+    playing on a loop."""
+    mc = meshcat()
+    clips = {}
     for j, path in joint_path.items():
-        pos = poses[:, j, :3, 3]
-        quat = _quaternions(poses[:, j, :3, :3])
-        tracks = [
-            {"name": ".position", "type": "vector3", "times": tt, "values": _typed(pos.ravel())},
-            {"name": ".quaternion", "type": "quaternion", "times": tt, "values": _typed(quat.ravel())},
-        ]
-        animations.append({"path": path, "clip": {"fps": 1, "name": "default", "tracks": tracks}})
-    return {"type": "set_animation", "path": "", "animations": animations,
-            "options": {"play": True, "repetitions": float("inf")}}
+        tracks = {"position": _TypedTrack("position", "vector3", times, poses[:, j, :3, 3]),
+                  "quaternion": _TypedTrack("quaternion", "quaternion", times, _quaternions(poses[:, j, :3, :3]))}
+        clips[_path(path)] = mc.animation.AnimationClip(tracks, fps=1)
+    return mc.commands.SetAnimation(mc.animation.Animation(clips), play=True, repetitions=float("inf")).lower()
 
 
 # --------------------------------------------------------------------------- standalone page
 
 
 def _main_min_js() -> str:
-    """meshcat's viewer bundle, found without importing meshcat (its import pulls in IPython,
-    tornado and zmq: ~0.15 s)."""
-    spec = importlib.util.find_spec("meshcat")
-    if spec is None or not spec.submodule_search_locations:
-        raise RobotpolishError("meshcat is not installed: pip install meshcat")
-    root = Path(list(spec.submodule_search_locations)[0])
-    return (root / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
+    """meshcat's viewer bundle (``viewer/dist/main.min.js``)."""
+    return (Path(meshcat().viewer_assets_path()) / "dist" / "main.min.js").read_text(encoding="utf-8")
 
 
 def encode_commands(commands: Iterable[dict]) -> list[str]:
@@ -503,69 +430,17 @@ def encode_commands(commands: Iterable[dict]) -> list[str]:
     return [base64.b64encode(umsgpack.packb(c)).decode("ascii") for c in commands]
 
 
-_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
-body {{ margin: 0; background: rgb({bg}); }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#info {{ position: absolute; left: 8px; top: 8px; max-width: 28em; padding: 6px 10px; font: 12px/1.4 sans-serif;
-        color: #e8e8e8; background: rgba(0, 0, 0, 0.45); border-radius: 4px; }}
-#info h1 {{ font-size: 14px; margin: 0 0 4px 0; }}
-#info .sw {{ display: inline-block; width: 10px; height: 10px; margin-right: 4px; vertical-align: middle; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="info">
-<h1>{title}</h1>
-<div>{summary}</div>
-<div>{legend}</div>
-<div>{markers}</div>
-<div style="opacity: 0.8">Drag to orbit, scroll to zoom. Open Controls (top right) &rarr; Animations for
-play / pause / time. {frames_note}</div>
-</div>
-<script>
-{mainminjs}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-var commands = [
-{commands}
-];
-for (var i = 0; i < commands.length; i++) {{
-  var s = atob(commands[i]);
-  var bytes = new Uint8Array(s.length);
-  for (var k = 0; k < s.length; k++) bytes[k] = s.charCodeAt(k);
-  viewer.handle_command_bytearray(bytes);
-}}
-commands = null;
-</script>
-</body>
-</html>
-"""
-
-
 def render_html(scene: Scene, title: str) -> str:
-    """The standalone page of a scene (meshcat's viewer script and the commands embedded)."""
-    esc = html.escape
-    legend = " ".join(f'<span class="sw" style="background:#{c:06x}"></span>{esc(n)}' for n, c in scene.legend)
-    marks = ""
-    if scene.markers:
-        items = "; ".join(esc(m.label) for m in scene.markers[:20])
-        more = f" and {len(scene.markers) - 20} more" if len(scene.markers) > 20 else ""
-        marks = (f'<span class="sw" style="background:#{MARKER_COLOUR:06x}"></span>'
-                 f'{len(scene.markers)} marked: {items}{more}')
-    summary = f"program {scene.duration:.1f} s"
+    """The standalone page of a scene (``templates/view.html``: meshcat's viewer script and the
+    commands embedded)."""
     note = (f"Animation: {scene.frames} frames at {scene.fps:.3g} frames/s of program time "
             f"(the trajectory subsampled to at most {scene.fps_cap:g} frames/s and {scene.max_frames} frames), "
             "real-time playback, looped.")
     commands = list(scene.commands) + [_set_property("/Background", "visible", False)]
-    return _PAGE.format(title=esc(title), bg=",".join(map(str, BACKGROUND)), summary=esc(summary), legend=legend,
-                        markers=marks, frames_note=esc(note), mainminjs=_main_min_js(),
-                        commands=",\n".join(f'"{s}"' for s in encode_commands(commands)))
+    return render_page("view.html", title=title, background=",".join(map(str, BACKGROUND)),
+                       summary=f"program {scene.duration:.1f} s", legend=[(n, f"{c:06x}") for n, c in scene.legend],
+                       markers=[m.label for m in scene.markers], marker_colour=f"{MARKER_COLOUR:06x}",
+                       frames_note=note, viewer_script=_main_min_js(), commands=encode_commands(commands))
 
 
 def write_view_html(path, cell_model, trajectory, toolpath, *, markers=None, max_frames: int = DEFAULT_MAX_FRAMES,
@@ -573,7 +448,7 @@ def write_view_html(path, cell_model, trajectory, toolpath, *, markers=None, max
     """Write the scene and the animated trajectory as one standalone HTML page (no server needed).
 
     The page embeds meshcat's viewer script (``meshcat/viewer/dist/main.min.js``, ~0.85 MB), the
-    robot meshes (float32 vertices, 16-bit indices; ~1.4 MB for a UR10) and the animation:
+    robot meshes (float32 vertices, 32-bit indices; ~2.1 MB for a UR10) and the animation:
     6 joint poses per frame as float32 (~0.2 kB per frame, base64 adds a third). Frames are taken
     every ``1 / min(fps, (max_frames - 1) / duration)`` seconds of the program, so a long
     program gets fewer frames per second instead of a larger page; between frames the viewer
@@ -589,10 +464,7 @@ def write_view_html(path, cell_model, trajectory, toolpath, *, markers=None, max
         the path written.
     """
     text = view_html(cell_model, trajectory, toolpath, markers=markers, max_frames=max_frames, fps=fps, title=title)
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    path = write_text(Path(path), text)
     log.info("view: %s (%.1f MB)", path, path.stat().st_size / 1e6)
     return path
 
@@ -676,6 +548,7 @@ def _start_server() -> tuple[subprocess.Popen, str, str]:
                                                       env.get("PYTHONPATH")]))
     p = subprocess.Popen([sys.executable, "-u", "-c", _SERVER], stdout=subprocess.PIPE,
                          stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, env=env, start_new_session=True)
+    assert p.stdout is not None  # a pipe, asked for above
     zmq_url = web_url = None
     while zmq_url is None or web_url is None:
         line = p.stdout.readline().decode("utf-8", "replace").strip()

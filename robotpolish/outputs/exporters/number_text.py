@@ -128,7 +128,7 @@ def _assembled(parts: list[bytes | int | None], columns: np.ndarray) -> str:
     copied to every row, each column's fields copied in (as one opaque item per field), then the
     unused leading characters of the fields dropped."""
     n = len(columns)
-    pieces: list[tuple[int, np.ndarray, np.ndarray | None]] = []  # (column, chars, start)
+    pieces: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first character, chars, start)
     row, j = bytearray(), 0
     for p in parts:
         if isinstance(p, bytes):
