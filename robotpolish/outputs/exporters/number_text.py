@@ -128,13 +128,14 @@ def _assembled(parts: list[bytes | int | None], columns: np.ndarray) -> str:
     copied to every row, each column's fields copied in (as one opaque item per field), then the
     unused leading characters of the fields dropped."""
     n = len(columns)
+    by_column = np.ascontiguousarray(columns.T)  # each column's values side by side
     pieces: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first character, chars, start)
     row, j = bytearray(), 0
     for p in parts:
         if isinstance(p, bytes):
             row += p
             continue
-        c, start = _fields(columns[:, j], p)
+        c, start = _fields(by_column[j], p)
         pieces.append((len(row), c, start))
         row += bytes(c.shape[1])
         j += 1
