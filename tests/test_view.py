@@ -175,6 +175,47 @@ def test_page_renders_robot_part_and_animates(page, tmp_path):
     assert moved.sum() > 500, "the animation does not run: the two screenshots are alike"
 
 
+def test_quaternions_are_eigens_with_continuous_signs():
+    """The animation's quaternions (x, y, z, w): each Eigen's for its rotation up to sign, and no sign
+    flip between neighbouring frames along a path that turns past 180 degrees."""
+    import pinocchio as pin
+
+    angles = np.linspace(0, 3 * np.pi, 400)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    R = np.array([pin.exp3(a * axis) for a in angles])
+    Q = view._quaternions(R)
+    eigen = np.array([pin.Quaternion(r).coeffs() for r in R])  # (x, y, z, w)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", Q, eigen)), 1.0, atol=1e-12)
+    assert np.einsum("ij,ij->i", Q[1:], Q[:-1]).min() > 0.99
+    assert Q[0] @ eigen[0] > 0 and np.sign(Q[-1] @ eigen[-1]) != np.sign(Q[0] @ eigen[0])  # it did turn over
+
+
+def test_scene_shapes_keep_their_sizes_and_axes(program):
+    """meshcat's boxes and cylinders at the cell's sizes; a cylinder (three.js: along y) stands along
+    its geometry's z axis, turned by its node's transform."""
+    import coal
+
+    cell, toolpath, cm, traj, *_ = program
+    cmds = view.geometry_commands(cm)
+    shapes = {c["path"]: c["object"]["geometries"][0] for c in cmds if c["type"] == "set_object"}
+    placed = {c["path"]: np.array(c["matrix"], float).reshape(4, 4).T for c in cmds if c["type"] == "set_transform"}
+    cylinders = boxes = 0
+    for go in cm.visual_model.geometryObjects:
+        path = next(p for p in shapes if p.endswith("/" + view._safe(go.name)))
+        g, M = shapes[path], placed[path]
+        if isinstance(go.geometry, coal.Cylinder):
+            assert g["type"] == "CylinderGeometry" and g["radiusTop"] == pytest.approx(go.geometry.radius)
+            assert g["height"] == pytest.approx(2 * go.geometry.halfLength)
+            np.testing.assert_allclose(M[:3, 1], go.placement.rotation[:, 2], atol=1e-12)
+            np.testing.assert_allclose(M[:3, 3], go.placement.translation, atol=1e-12)
+            cylinders += 1
+        elif isinstance(go.geometry, coal.Box):
+            assert [g["width"], g["height"], g["depth"]] == pytest.approx(2 * np.asarray(go.geometry.halfSide))
+            np.testing.assert_allclose(M, go.placement.homogeneous, atol=1e-12)
+            boxes += 1
+    assert cylinders >= 2 and boxes >= 1, (cylinders, boxes)
+
+
 # --------------------------------------------------------------------------- live viewer
 
 
