@@ -75,10 +75,11 @@ def _fields(x: np.ndarray, digits: int | None) -> tuple[np.ndarray, np.ndarray]:
     w_int = w - 1 - frac
     chars = np.empty((len(x), w), np.uint8)
     chars[:, 0] = 48
-    chars[:, 1: 1 + w_int] = _digits(ip, w_int)
+    digits_a = _digits(a, w_int + d)  # the integer and the fraction digits at once
+    chars[:, 1: 1 + w_int] = digits_a[:, :w_int]
     if d:
         chars[:, 1 + w_int] = 46  # "."
-        chars[:, 2 + w_int:] = _digits(a - ip * 10 ** d, d)
+        chars[:, 2 + w_int:] = digits_a[:, w_int:]
     start = w - (neg + nd + frac)
     i = np.flatnonzero(neg & exact)
     chars[i, start[i]] = 45  # "-"
