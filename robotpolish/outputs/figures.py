@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotpolish.analysis.densities import _reference_periodic
+from robotpolish.analysis.densities import reference_periodic
 from robotpolish.planning.patterns import covering_density, pattern_uv, wear_density
 from robotpolish.runtime.heavy import pyplot
 
@@ -400,7 +400,7 @@ def analysis_figures(analysis) -> list[Figure]:
     pe = kin.periodic_edges
     axs[1].stairs(kin.periodic / mm, pe * mm, fill=True, alpha=0.5, label="measured")
     axs[1].stairs(kin.periodic_ref / mm, pe * mm, color="k", label="analytic (periodic sum), this rounding")
-    axs[1].stairs(_reference_periodic(analysis.pattern, R, a, 0.0, pe) / mm, pe * mm, color="k", ls="--", lw=0.8,
+    axs[1].stairs(reference_periodic(analysis.pattern, R, a, 0.0, pe) / mm, pe * mm, color="k", ls="--", lw=0.8,
                   label="the paper's ideal (sharp corners)")
     axs[1].set_ylim(0, None)
     axs[1].set(xlabel="U1 mod a [mm]", ylabel="density [1/mm]")
@@ -572,9 +572,10 @@ def placement_figure(cells: list[dict], *, best: dict | None, units: str, moved:
             i, j = ys.index(c["y"]), xs.index(c["x"])
             if c.get("loop_time") is not None:
                 Z[i, j] = c["loop_time"]
-            if c.get("why") is not None:
-                ax.text(c["x"], c["y"], PLACEMENT_CODES.get(c.get("why"), "?"), ha="center", va="center",
-                        fontsize=8, color="#b03a2e" if c.get("why") != "not screened" else "#777777")
+            why = c.get("why")
+            if why is not None:
+                ax.text(c["x"], c["y"], PLACEMENT_CODES.get(why, "?"), ha="center", va="center",
+                        fontsize=8, color="#b03a2e" if why != "not screened" else "#777777")
         if len(xs) > 1 or len(ys) > 1:
             mesh = ax.pcolormesh(xs, ys, Z, shading="nearest", cmap="viridis_r", vmin=vmin, vmax=vmax)
         else:
