@@ -169,18 +169,7 @@ def cmd_view(args, command: str) -> int:
     p = _plan(args, bar)
     bar.close()
     print(p.summary())
-    viewer = p.view()
-    try:
-        if args.seconds is not None:
-            time.sleep(args.seconds)
-        else:
-            print("viewer running; press Ctrl-C to stop", flush=True)
-            while True:
-                time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        viewer.close()
+    p.view().serve(args.seconds)
     return 0 if p.ok else 1
 
 

@@ -26,13 +26,13 @@ from robotpolish.cell.parse import load_cell as _load_cell
 from robotpolish.cell.spec import Cell
 from robotpolish.checks import Verification
 from robotpolish.model.scene import CellModel, home_check
+from robotpolish.outputs.live_view import open_viewer
 from robotpolish.outputs.plan_report import markers, report_json, summary_lines
 from robotpolish.outputs.programs import (
     ProgramCheck,
     formats_loop_time_cap,
     program_advice,
 )
-from robotpolish.outputs.view import open_viewer
 from robotpolish.outputs.write import view_page, write_outputs, write_plan, write_report_page
 from robotpolish.planning.budget import WorkLimits
 from robotpolish.planning.motion import Motion
@@ -162,7 +162,7 @@ class Plan:
         return path
 
     def view(self, **options):
-        """Open a live meshcat viewer of the plan (:func:`robotpolish.outputs.view.open_viewer`); close it
+        """Open a live meshcat viewer of the plan (:func:`robotpolish.outputs.live_view.open_viewer`); close it
         with ``.close()``."""
         return open_viewer(self.cell_model, self.trajectory, self.toolpath,
                            markers=markers(self.motion, self.verification), **options)

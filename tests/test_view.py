@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from robotpolish.cli import main
-from robotpolish.outputs import view
+from robotpolish.outputs import live_view, view
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -242,7 +242,7 @@ def _port_open(port: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs /proc/net/tcp to see listening sockets")
 def test_live_viewer_starts_on_loopback_and_stops(program, capsys, tmp_path):
     cell, toolpath, cm, traj, *_ = program
-    v = view.open_viewer(cm, traj, toolpath, markers=[((0.7, 0.0, 0.3), "m")])
+    v = live_view.open_viewer(cm, traj, toolpath, markers=[((0.7, 0.0, 0.3), "m")])
     try:
         assert f"meshcat viewer: {v.url}" in capsys.readouterr().out
         web, zmq = urlparse(v.url), urlparse(v.zmq_url)
