@@ -8,6 +8,7 @@ terminated (nothing written).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import signal
@@ -19,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from robotpolish._version import __version__
+from robotpolish.cell.schema import cell_schema
 from robotpolish.cell.spec import PATTERN_TYPES
 from robotpolish.errors import CellError, RobotpolishError, Terminated
 from robotpolish.model.robots import list_robots, load_robot, robot_summary
@@ -98,6 +100,8 @@ def get_argument_parser() -> argparse.ArgumentParser:
                        help="auto: Ray when installed (pip install -e '.[sweep]'), else serial")
         c.add_argument("--address", metavar="ADDR", help="join this Ray cluster (default: start a local one)")
     sub.add_parser("robots", help="list the robot library", description="list the robot library")
+    sub.add_parser("schema", help="print the JSON Schema of the cell file (for editors)",
+                   description="print the JSON Schema of the cell file: point an editor's YAML support at it")
     return p
 
 
@@ -270,8 +274,14 @@ def cmd_robots(args, command: str) -> int:
     return 0
 
 
+def cmd_schema(args, command: str) -> int:
+    print(json.dumps(cell_schema(), indent=2))
+    return 0
+
+
 COMMANDS = {"toolpath": cmd_toolpath, "plan": cmd_plan, "check": cmd_check, "view": cmd_view, "compare": cmd_compare,
-            "place": cmd_place, "sweep": cmd_sweep, "robots": cmd_robots}
+            "place": cmd_place, "sweep": cmd_sweep, "robots": cmd_robots,
+            "schema": cmd_schema}
 
 
 def main(argv=None) -> int:

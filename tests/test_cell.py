@@ -3,8 +3,10 @@
 import pytest
 from conftest import CELLS
 
+from robotpolish.cell.loader import read_yaml
 from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
+from robotpolish.errors import CellError
 
 
 def test_example_cells_load_in_si():
@@ -74,3 +76,97 @@ def test_defaults_are_si(cell_file):
     assert cell.process.approach == pytest.approx(0.02)
     assert cell.process.clearance == pytest.approx(0.1)
     assert cell.carrier.margin == 0.0
+
+
+# ---------------------------------------------------------------------------- the models and their JSON Schema
+
+TOP_KEYS = ["name", "robot", "tool", "workpiece", "carrier", "pattern", "process", "units", "limits", "obstacles",
+            "export"]
+
+
+def _schema_for(schema: dict, node: dict, key) -> list[dict]:
+    """The subschemas of ``node`` (refs and unions followed) that describe ``key`` (a name or a list index)."""
+    if "$ref" in node:
+        node = schema["$defs"][node["$ref"].rsplit("/", 1)[1]]
+    if "anyOf" in node:
+        return [s for alt in node["anyOf"] for s in _schema_for(schema, alt, key)]
+    if isinstance(key, int):
+        return [node["items"]] if node.get("type") == "array" else []
+    return [node["properties"][key]] if key in node.get("properties", {}) else []
+
+
+def _keys_in_schema(schema: dict, node: dict, value, path: str) -> int:
+    """Every key of ``value`` has a place in ``schema`` (asserted); returns how many were looked up."""
+    n = 0
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, sub in items:
+        subs = _schema_for(schema, node, key)
+        assert subs, f"{path}.{key} is not in the schema"
+        n += 1 + max(_keys_in_schema(schema, s, sub, f"{path}.{key}") for s in subs)
+    return n
+
+
+def test_schema_command_prints_the_json_schema_of_every_example_cell(capsys):
+    import json
+
+    from robotpolish.cell.models import CellFile
+    from robotpolish.cell.schema import adapter
+
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+    assert schema["type"] == "object" and schema["additionalProperties"] is False
+    assert list(schema["properties"]) == TOP_KEYS
+    assert schema["required"] == TOP_KEYS[:7]
+    assert all(d["additionalProperties"] is False for d in schema["$defs"].values())  # unknown keys refused
+    process = schema["$defs"]["ProcessFile"]["properties"]
+    assert "[units]" in process["approach"]["description"] and "default 0.02 m" in process["approach"]["description"]
+    assert process["loop_time"]["exclusiveMinimum"] == 0 and "[s]" in process["loop_time"]["description"]
+    assert schema["$defs"]["PatternFile"]["properties"]["samples_per_loop"] == {
+        "default": 64, "description": "tool poses per loop", "maximum": 1e9, "minimum": 8, "title": "Samples Per Loop",
+        "type": "integer"}
+    cells = sorted(CELLS.glob("*.yaml")) + sorted((CELLS / "failing").glob("*.yaml"))
+    assert len(cells) == 19
+    for path in cells:  # jsonschema is not a dependency: pydantic validates, the keys are looked up in the schema
+        data, _ = read_yaml(path)
+        assert isinstance(adapter(CellFile).validate_python(data), CellFile)
+        assert _keys_in_schema(schema, schema, data, path.name) > 30
+
+
+@pytest.mark.parametrize("changes,message", [
+    ({"pattern.colour": "red"}, "pattern.colour: unknown key 'colour'; expected one of: R, a, corner_radius, pitch, "
+                                "samples_per_loop, type"),
+    ({"tool.radius": "16"}, "tool.radius: expected a number, got text ('16')"),
+    ({"tool.radius": True}, "tool.radius: expected a number, got a boolean (True)"),
+    ({"carrier.passes": 2.5}, "carrier.passes: expected an integer, got a number (2.5)"),
+    ({"workpiece.surface": {"type": "torus"}},
+     "workpiece.surface.type: unknown value 'torus'; expected one of plane, cylinder, sphere, mesh"),
+    ({"workpiece.surface": {"type": "plane", "size": [100, -2]}}, "workpiece.surface.size[1]: must be > 0, got -2"),
+    ({"workpiece.surface": {"type": "plane", "size": [100, 100], "radius": 4}},
+     "workpiece.surface.radius: unknown key 'radius'; expected one of: size, type"),
+    ({"obstacles": [{"type": "sphere", "radius": 5}, {"type": "box", "size": [1, 2]}]},
+     "obstacles[1].size: expected a list of 3 numbers, got a list of 2"),
+    ({"carrier.direction": "z"}, "carrier.direction: expected one of x, y, -x, -y or a list, got text ('z')"),
+    ({"pattern.samples_per_loop": 10 ** 30},
+     "pattern.samples_per_loop: expected a finite number of at most 1e+09, got 1e+30"),
+    ({"limits.velocity_scale": 2}, "limits.velocity_scale: must be <= 1, got 2"),
+    ({"process": None}, "process: missing required key"),
+])
+def test_errors_say_what_was_expected_at_which_key_and_line(cell_file, changes, message):
+    path = cell_file(changes)
+    with pytest.raises(CellError) as e:
+        load_cell(path)
+    assert str(e.value).endswith(message), str(e.value)
+    key = message.split(":")[0]
+    _, where = read_yaml(path)
+    assert e.value.key == key and e.value.line == where.get(key, where.get(key.split(".")[0], 1))
+
+
+def test_importing_the_cli_leaves_pydantic_alone():
+    """pydantic (0.1 s to import) is imported on the first validation, not by ``import robotpolish.cli``."""
+    import subprocess
+    import sys
+
+    code = "import sys, robotpolish.cli; print('pydantic' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -1,34 +1,16 @@
 """Cell and robot files: YAML read safely (no duplicate keys, no unknown tags, bounded size and
-depth) with the line of every key, and a typed reader that names the file, key and line of each error."""
+depth) with the line of every key; :mod:`robotpolish.cell.schema` validates what it reads."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
-from robotpolish.cell.spec import Pose
 from robotpolish.errors import CellError
 
 # --------------------------------------------------------------------------- loading
-
-
-class Node:
-    """A YAML mapping or value with the file, key path and line it came from."""
-
-    def __init__(self, value: Any, path: str, line: int | None, file: Path | None, lines: dict):
-        self.value, self.path, self.line, self.file, self._lines = value, path, line, file, lines
-
-    def error(self, message: str, key: str | None = None) -> CellError:
-        path = self.path if key is None else _join(self.path, key)
-        return CellError(message, self.file, path or None, self._lines.get(path, self.line))
-
-    def child(self, key) -> "Node":
-        path = _join(self.path, key)
-        v = self.value[key]
-        return Node(v, path, self._lines.get(path, self.line), self.file, self._lines)
 
 
 def _join(path: str, key) -> str:
@@ -119,116 +101,8 @@ def read_yaml(file: Path) -> tuple[Any, dict]:
     return _compose_lines(node, "", lines, file, [MAX_YAML_VALUES]), lines
 
 
-class Reader:
-    """Typed access to a mapping node; remembers which keys were used to reject the rest."""
-
-    def __init__(self, node: Node, scale: float):
-        if not isinstance(node.value, dict):
-            raise node.error(f"expected a mapping, got {kind_of(node.value)}")
-        self.node, self.scale, self.used = node, scale, set()
-
-    def has(self, key: str) -> bool:
-        return key in self.node.value and self.node.value[key] is not None
-
-    def _get(self, key, required):
-        self.used.add(key)
-        if not self.has(key):
-            if required:
-                raise self.node.error("missing required key", key)
-            return None
-        return self.node.child(key)
-
-    def sub(self, key, required=True) -> "Reader | None":
-        n = self._get(key, required)
-        return None if n is None else Reader(n, self.scale)
-
-    def str(self, key, required=True, choices=None, default=None):
-        n = self._get(key, required)
-        if n is None:
-            return default
-        if not isinstance(n.value, str):
-            raise n.error(f"expected text, got {kind_of(n.value)}")
-        if choices is not None and n.value not in choices:
-            raise n.error(f"unknown value {n.value!r}; expected one of {', '.join(choices)}")
-        return n.value
-
-    def number(self, key, required=True, default=None, length=False, angle=False,
-               positive=False, nonneg=False, integer=False, maximum=None):
-        """A number at ``key``, converted to SI (``default`` is returned as given: pass it in SI)."""
-        n = self._get(key, required)
-        if n is None:
-            return default
-        v = n.value
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-            raise n.error(f"expected {'an integer' if integer else 'a number'}, got {kind_of(v)}")
-        if not abs(v) <= MAX_NUMBER:  # NaN and inf too
-            raise n.error(f"expected a finite number of at most {MAX_NUMBER:.0e}, got {v:.3g}")
-        if positive and v <= 0:
-            raise n.error(f"must be > 0, got {v}")
-        if nonneg and v < 0:
-            raise n.error(f"must be >= 0, got {v}")
-        if maximum is not None and v > maximum:
-            raise n.error(f"must be <= {maximum}, got {v}")
-        if integer:
-            return int(v)
-        if length:
-            return float(v) * self.scale
-        if angle:
-            return float(np.radians(v))
-        return float(v)
-
-    def vector(self, key, size, required=True, default=None, length=False, angle=False, positive=False):
-        n = self._get(key, required)
-        if n is None:
-            return default
-        v = n.value
-        if not isinstance(v, list) or (size is not None and len(v) != size):
-            want = f"a list of {size} numbers" if size else "a list of numbers"
-            raise n.error(f"expected {want}, got {kind_of(v)}")
-        for i, x in enumerate(v):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not abs(x) <= MAX_NUMBER:
-                raise n.error(f"expected a finite number of at most {MAX_NUMBER:.0e}, got {kind_of(x)}", i)
-            if positive and x <= 0:
-                raise n.error(f"must be > 0, got {x}", i)
-        a = np.array(v, dtype=float)
-        if length:
-            a = a * self.scale
-        if angle:
-            a = np.radians(a)
-        return a
-
-    def pose(self, key, required=True) -> Pose:
-        r = self.sub(key, required)
-        if r is None:
-            return Pose()
-        p = Pose(r.vector("xyz", 3, required=False, default=np.zeros(3), length=True),
-                 r.vector("rpy", 3, required=False, default=np.zeros(3), angle=True))
-        r.done()
-        return p
-
-    def file(self, key, required=True, suffixes=None) -> Path | None:
-        n = self._get(key, required)
-        if n is None:
-            return None
-        if not isinstance(n.value, str):
-            raise n.error(f"expected a file path, got {kind_of(n.value)}")
-        base = self.node.file.parent if self.node.file else Path.cwd()
-        p = (base / n.value).resolve()
-        if suffixes and p.suffix.lower() not in suffixes:
-            raise n.error(f"expected a {'/'.join(s.lstrip('.').upper() for s in suffixes)} file, got {n.value!r}")
-        if not p.is_file():
-            raise n.error(f"file not found: {p}")
-        return p
-
-    def done(self):
-        extra = [k for k in self.node.value if k not in self.used]
-        if extra:
-            k = extra[0]
-            known = ", ".join(sorted(self.used))
-            raise self.node.error(f"unknown key {k!r}; expected one of: {known}", k)
-
-
-def kind_of(v) -> str:
+def kind_of(v: Any) -> str:
+    """A value's kind and a glimpse of it, for messages: ``a number (5)``, ``text ('abc')``."""
     if v is None:
         return "nothing"
     if isinstance(v, bool):

@@ -1,19 +1,39 @@
-"""A cell file read into a :class:`~robotpolish.cell.spec.Cell`: every key checked, lengths in metres,
-angles in radians."""
+"""A cell file read into a :class:`~robotpolish.cell.spec.Cell`: the safe loader's mapping validated
+by the pydantic models (:mod:`robotpolish.cell.models`), then lengths in metres, angles in radians,
+and the checks that tie keys together (one of tool.mount and tool.pose, the files named exist, ...).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from robotpolish.cell.loader import Node, Reader, kind_of, read_yaml
+from robotpolish.cell.loader import read_yaml
+from robotpolish.cell.models import (
+    BoxFile,
+    CellFile,
+    CldataFile,
+    CylinderFile,
+    CylinderObstacleFile,
+    ExportFile,
+    LimitsFile,
+    MeshFile,
+    Obstacle,
+    PatternFile,
+    PlaneFile,
+    PointsFile,
+    PoseFile,
+    ProcessFile,
+    RasterFile,
+    SphereFile,
+    SphereObstacleFile,
+    ToolFile,
+    WorkpieceFile,
+)
+from robotpolish.cell.schema import line_of, validate
 from robotpolish.cell.spec import (
-    CARRIER_TYPES,
-    EXPORT_FORMATS,
-    OBSTACLE_TYPES,
-    PATTERN_TYPES,
-    SURFACE_TYPES,
     UNITS,
     CarrierSpec,
     Cell,
@@ -30,6 +50,9 @@ from robotpolish.cell.spec import (
 )
 from robotpolish.errors import CellError
 
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0)}
+MESH_SUFFIXES = (".stl", ".obj")
+
 
 def load_cell(path, overrides: dict | None = None) -> Cell:
     """Load and validate a cell file. Raises :class:`CellError` on any problem.
@@ -44,235 +67,183 @@ def load_cell(path, overrides: dict | None = None) -> Cell:
     overrides = dict(overrides or {})
     if isinstance(data, dict):
         for key, value in overrides.items():
-            d = data
-            *head, last = key.split(".")
-            for h in head:
-                d = d.setdefault(h, {}) if isinstance(d, dict) else d
-            if isinstance(d, dict):
-                d[last] = value
-                lines[key] = 0  # not from the file: no line to blame
-    root = Node(data, "", 1, path, lines)
+            _override(data, key, value)
+            lines[key] = 0  # not from the file: no line to blame
     try:
-        return parse_cell(root)
+        return parse_cell(data, path, lines)
     except CellError as exc:
         if exc.key in overrides:  # an override's value, not the file's
             raise CellError(f"{exc.reason} (given as an override of {path.name})", None, exc.key) from None
         raise
 
 
-def parse_cell(root: Node) -> Cell:
-    top = Reader(root, 1.0)
-    units = top.str("units", required=False, choices=tuple(UNITS), default="mm")
-    top.scale = UNITS[units]
-    name = top.str("name")
-
-    # robot
-    r = top.sub("robot")
-    robot = RobotSpec(r.str("model"), r.pose("base", required=False),
-                      r.vector("home", 6, required=False, angle=True))
-    r.done()
-
-    # tool
-    t = top.sub("tool")
-    radius = t.number("radius", length=True, positive=True)
-    tool_len = t.number("length", length=True, positive=True)
-    pen = t.number("penetration", length=True, positive=True)
-    if pen >= radius:
-        raise t.node.error("penetration must be smaller than the tool radius", "penetration")
-    h = t.sub("holder", required=False)
-    hr = h.number("radius", length=True, positive=True) if h else radius / 2
-    hl = h.number("length", length=True, nonneg=True) if h else 0.1
-    if h:
-        h.done()
-    s = t.sub("spindle", required=False)
-    sr = s.number("radius", length=True, positive=True) if s else 0.04
-    sl = s.number("length", length=True, positive=True) if s else 0.15
-    if s:
-        s.done()
-    # exactly one of tool.mount (flange -> tool: the robot holds the tool) and tool.pose (tool in
-    # the world: a fixed spindle, the robot holds the part by workpiece.mount)
-    if t.has("mount") and t.has("pose"):
-        raise t.node.error("give either mount (flange -> tool: the robot holds the tool) or pose (the tool "
-                           "fixed in the cell: the robot holds the part by workpiece.mount), not both", "pose")
-    if not t.has("mount") and not t.has("pose"):
-        raise t.node.error("missing required key: mount (flange -> tool: the robot holds the tool) or pose "
-                           "(the tool fixed in the cell, with workpiece.mount: the robot holds the part)", "mount")
-    fixed = t.has("pose")
-    t.used.update(("mount", "pose"))
-    tmount = None if fixed else t.pose("mount")
-    tpose = t.pose("pose") if fixed else None
-    tool = ToolSpec(tmount, radius, tool_len, pen,
-                    t.number("spindle_rpm", positive=True), hr, hl, sr, sl,
-                    _per_volume(t.number("stiffness", required=False, positive=True), top.scale),
-                    t.number("g_ratio", required=False, positive=True), tpose)
-    t.done()
-
-    # workpiece: pose (part fixed in the cell) with tool.mount, mount (part in hand) with tool.pose
-    w = top.sub("workpiece")
-    w.used.update(("mount", "pose"))
-    if fixed:
-        if w.has("pose"):
-            raise w.node.error("the tool is fixed in the cell (tool.pose): the robot holds the part, so give "
-                               "workpiece.mount (flange -> part frame), not workpiece.pose", "pose")
-        if not w.has("mount"):
-            raise w.node.error("missing required key: the tool is fixed in the cell (tool.pose), so the robot "
-                               "holds the part: give workpiece.mount (flange -> part frame)", "mount")
-        wmount = w.pose("mount")
-        wpose = Pose()  # the toolpath frame is the part frame
-    else:
-        if w.has("mount"):
-            raise w.node.error("workpiece.mount (the part in hand) needs a fixed tool: tool.pose instead of "
-                               "tool.mount (a tool on the flange works on a part fixed by workpiece.pose)", "mount")
-        wmount = None
-        wpose = w.pose("pose", required=False)
-    sf = w.sub("surface")
-    stype = sf.str("type", choices=SURFACE_TYPES)
-    if stype == "plane":
-        surface = SurfaceSpec("plane", size=tuple(sf.vector("size", 2, length=True, positive=True)))
-    elif stype == "cylinder":
-        surface = SurfaceSpec("cylinder", radius=sf.number("radius", length=True, positive=True),
-                              length=sf.number("length", length=True, positive=True),
-                              angle=sf.number("angle", angle=True, positive=True, maximum=360))
-    elif stype == "sphere":
-        surface = SurfaceSpec("sphere", radius=sf.number("radius", length=True, positive=True),
-                              angle=sf.number("angle", angle=True, positive=True, maximum=180))
-    else:
-        surface = SurfaceSpec("mesh", file=sf.file("file", suffixes=(".stl", ".obj")))
-    sf.done()
-    w.done()
-    workpiece = WorkpieceSpec(wpose, surface, wmount)
-
-    # carrier
-    c = top.sub("carrier")
-    ctype = c.str("type", choices=CARRIER_TYPES)
-    if ctype == "raster":
-        direction = _direction(c, "direction")
-        passes = c.number("passes", required=False, integer=True, positive=True)
-        carrier = CarrierSpec("raster", direction=direction,
-                              step_over=c.number("step_over", length=True, positive=True),
-                              passes=passes, margin=c.number("margin", required=False, default=0.0,
-                                                             length=True, nonneg=True))
-    else:
-        suffixes = (".csv", ".txt") if ctype == "points" else None
-        carrier = CarrierSpec(ctype, file=c.file("file", suffixes=suffixes),
-                              margin=c.number("margin", required=False, default=0.0, length=True, nonneg=True))
-    c.done()
-
-    # pattern
-    p = top.sub("pattern")
-    pattern = PatternSpec(
-        p.str("type", choices=PATTERN_TYPES),
-        p.number("R", length=True, positive=True),
-        p.number("a", length=True, positive=True),
-        p.number("pitch", length=True, positive=True),
-        p.number("samples_per_loop", required=False, default=64, integer=True, positive=True),
-        _corner_radius(p),
-    )
-    if pattern.samples_per_loop < 8:
-        raise p.node.error("must be at least 8", "samples_per_loop")
-    # the largest rounding: blends of half-width 0.12 loop (wider ones would overlap), v^2/A = 4 R d / (1 - 2 d)
-    largest = 4 * pattern.R * 0.12 / (1 - 2 * 0.12)
-    if pattern.corner_radius is not None and pattern.corner_radius > largest * (1 + 1e-9):
-        raise p.node.error(f"{pattern.corner_radius / top.scale:g} {units} is more than the largest rounding of "
-                           f"this pattern ({largest / top.scale:.4g} {units} at R = {pattern.R / top.scale:g} {units})",
-                           "corner_radius")
-    p.done()
-
-    pr = top.sub("process")
-    process = ProcessSpec(pr.number("loop_time", positive=True),
-                          pr.number("approach", required=False, default=0.02,
-                                    length=True, positive=True),
-                          pr.number("clearance", required=False, default=0.1,
-                                    length=True, nonneg=True),
-                          # Preston coefficient in (cell length unit)^2/N, e.g. mm^2/N
-                          None if (kp := pr.number("preston", required=False, positive=True)) is None
-                          else kp * top.scale ** 2,
-                          pr.number("force", required=False, positive=True))
-    pr.done()
-
-    lim = top.sub("limits", required=False)
-    if lim:
-        limits = LimitsSpec(lim.number("velocity_scale", required=False, default=1.0, positive=True, maximum=1.0),
-                            lim.number("acceleration_scale", required=False, default=1.0, positive=True,
-                                       maximum=1.0))
-        lim.done()
-    else:
-        limits = LimitsSpec()
-
-    obstacles = []
-    top.used.add("obstacles")
-    if top.has("obstacles"):
-        on = top.node.child("obstacles")
-        if not isinstance(on.value, list):
-            raise on.error(f"expected a list of obstacles, got {kind_of(on.value)}")
-        names = set()
-        for i in range(len(on.value)):
-            o = Reader(on.child(i), top.scale)
-            otype = o.str("type", choices=OBSTACLE_TYPES)
-            oname = o.str("name", required=False, default=f"obstacle{i}")
-            if oname in names:
-                raise o.node.error(f"duplicate obstacle name {oname!r}", "name")
-            names.add(oname)
-            pose = o.pose("pose", required=False)
-            if otype == "box":
-                ob = ObstacleSpec(oname, otype, pose, size=o.vector("size", 3, length=True, positive=True))
-            elif otype == "cylinder":
-                ob = ObstacleSpec(oname, otype, pose, radius=o.number("radius", length=True, positive=True),
-                                  length=o.number("length", length=True, positive=True))
-            elif otype == "sphere":
-                ob = ObstacleSpec(oname, otype, pose, radius=o.number("radius", length=True, positive=True))
-            else:
-                ob = ObstacleSpec(oname, otype, pose, file=o.file("file", suffixes=(".stl", ".obj")))
-            o.done()
-            obstacles.append(ob)
-
-    ex = top.sub("export", required=False)
-    if ex:
-        fn = ex._get("formats", False)
-        formats = ("csv",)
-        if fn is not None:
-            if not isinstance(fn.value, list) or not fn.value:
-                raise fn.error(f"expected a list of formats, got {kind_of(fn.value)}")
-            for i, f in enumerate(fn.value):
-                if f not in EXPORT_FORMATS:
-                    raise fn.error(f"unknown format {f!r}; expected one of {', '.join(EXPORT_FORMATS)}", i)
-            formats = tuple(dict.fromkeys(fn.value))
-        export = ExportSpec(formats, ex.number("sample_time", required=False, default=0.008, positive=True,
-                                               maximum=1.0),
-                            ex.number("controller_tolerance", required=False, default=1e-4, length=True,
-                                      positive=True))
-        ex.done()
-    else:
-        export = ExportSpec()
-    top.done()
-
-    return Cell(name, root.file, units, robot, tool, workpiece, carrier, pattern, process, limits,
-                tuple(obstacles), export, top.scale, dict(root._lines))
+def _override(data: dict, key: str, value: Any) -> None:
+    d: Any = data
+    *head, last = key.split(".")
+    for h in head:
+        d = d.setdefault(h, {}) if isinstance(d, dict) else d
+    if isinstance(d, dict):
+        d[last] = value
 
 
-def _per_volume(v: float | None, scale: float) -> float | None:
-    """A modulus given per (cell length unit)^3, e.g. N/mm^3, in SI [N/m^3]."""
-    return None if v is None else v / scale ** 3
+def parse_cell(data: Any, path: Path | None = None, lines: dict | None = None) -> Cell:
+    """The :class:`Cell` of a cell file's mapping (``read_yaml``'s value and line map)."""
+    lines = {} if lines is None else lines
+    f = validate(CellFile, data, lines, path)
+    c = _Convert(f, path, lines)
+    tool = c.tool(f.tool)
+    return Cell(f.name, path, f.units, RobotSpec(f.robot.model, c.pose(f.robot.base),
+                                                  c.angles(f.robot.home)),
+                tool, c.workpiece(f.workpiece, tool.fixed), c.carrier(f.carrier), c.pattern(f.pattern),
+                c.process(f.process), _limits(f.limits), c.obstacles(f.obstacles or []), c.export(f.export),
+                c.scale, dict(lines))
 
 
-def _corner_radius(p: Reader) -> float | None:
-    """``pattern.corner_radius``: a length, or ``sharp`` (0: sharp corners forced); None when unset."""
-    if p.has("corner_radius") and p.node.value["corner_radius"] == "sharp":
-        p.used.add("corner_radius")
-        return 0.0
-    return p.number("corner_radius", required=False, length=True, nonneg=True)
+class _Convert:
+    """File values to SI (lengths [units] -> [m], angles [deg] -> [rad]), with the checks pydantic's
+    per-key bounds cannot make; errors name the key and its line."""
+
+    def __init__(self, f: CellFile, path: Path | None, lines: dict):
+        self.scale, self.units, self.path, self.lines = UNITS[f.units], f.units, path, lines
+
+    def error(self, message: str, key: str) -> CellError:
+        return CellError(message, self.path, key, line_of(self.lines, key))
+
+    def length(self, v: float) -> float:
+        return float(v) * self.scale
+
+    def lengths(self, v: list[float]) -> np.ndarray:
+        return np.array(v, dtype=float) * self.scale
+
+    def angles(self, v: list[float] | None) -> np.ndarray | None:
+        return None if v is None else np.radians(np.array(v, dtype=float))
+
+    def pose(self, p: PoseFile | None) -> Pose:
+        if p is None:
+            return Pose()
+        return Pose(np.zeros(3) if p.xyz is None else self.lengths(p.xyz),
+                    np.zeros(3) if p.rpy is None else np.radians(np.array(p.rpy, dtype=float)))
+
+    def file(self, value: str, key: str, suffixes: tuple[str, ...] | None) -> Path:
+        base = self.path.parent if self.path else Path.cwd()
+        p = (base / value).resolve()
+        if suffixes and p.suffix.lower() not in suffixes:
+            kinds = "/".join(s.lstrip(".").upper() for s in suffixes)
+            raise self.error(f"expected a {kinds} file, got {value!r}", key)
+        if not p.is_file():
+            raise self.error(f"file not found: {p}", key)
+        return p
+
+    def tool(self, t: ToolFile) -> ToolSpec:
+        radius = self.length(t.radius)
+        if t.penetration >= t.radius:
+            raise self.error("penetration must be smaller than the tool radius", "tool.penetration")
+        if t.mount is not None and t.pose is not None:
+            raise self.error("give either mount (flange -> tool: the robot holds the tool) or pose (the tool "
+                             "fixed in the cell: the robot holds the part by workpiece.mount), not both", "tool.pose")
+        if t.mount is None and t.pose is None:
+            raise self.error("missing required key: mount (flange -> tool: the robot holds the tool) or pose "
+                             "(the tool fixed in the cell, with workpiece.mount: the robot holds the part)",
+                             "tool.mount")
+        h, s = t.holder, t.spindle
+        return ToolSpec(None if t.mount is None else self.pose(t.mount), radius, self.length(t.length),
+                        self.length(t.penetration), float(t.spindle_rpm),
+                        radius / 2 if h is None else self.length(h.radius),
+                        0.1 if h is None else self.length(h.length),
+                        0.04 if s is None else self.length(s.radius),
+                        0.15 if s is None else self.length(s.length),
+                        None if t.stiffness is None else t.stiffness / self.scale ** 3,  # N/units^3 -> N/m^3
+                        t.g_ratio, None if t.pose is None else self.pose(t.pose))
+
+    def workpiece(self, w: WorkpieceFile, fixed_tool: bool) -> WorkpieceSpec:
+        """pose (part fixed in the cell) with tool.mount, mount (part in hand) with tool.pose."""
+        if fixed_tool and w.pose is not None:
+            raise self.error("the tool is fixed in the cell (tool.pose): the robot holds the part, so give "
+                             "workpiece.mount (flange -> part frame), not workpiece.pose", "workpiece.pose")
+        if fixed_tool and w.mount is None:
+            raise self.error("missing required key: the tool is fixed in the cell (tool.pose), so the robot "
+                             "holds the part: give workpiece.mount (flange -> part frame)", "workpiece.mount")
+        if not fixed_tool and w.mount is not None:
+            raise self.error("workpiece.mount (the part in hand) needs a fixed tool: tool.pose instead of "
+                             "tool.mount (a tool on the flange works on a part fixed by workpiece.pose)",
+                             "workpiece.mount")
+        mount = None if w.mount is None else self.pose(w.mount)
+        return WorkpieceSpec(self.pose(w.pose), self.surface(w.surface), mount)  # in hand: the identity
+
+    def surface(self, s: PlaneFile | CylinderFile | SphereFile | MeshFile) -> SurfaceSpec:
+        if isinstance(s, PlaneFile):
+            return SurfaceSpec("plane", size=tuple(self.lengths(s.size)))
+        if isinstance(s, CylinderFile):
+            return SurfaceSpec("cylinder", radius=self.length(s.radius), length=self.length(s.length),
+                               angle=float(np.radians(s.angle)))
+        if isinstance(s, SphereFile):
+            return SurfaceSpec("sphere", radius=self.length(s.radius), angle=float(np.radians(s.angle)))
+        return SurfaceSpec("mesh", file=self.file(s.file, "workpiece.surface.file", MESH_SUFFIXES))
+
+    def carrier(self, c: RasterFile | PointsFile | CldataFile) -> CarrierSpec:
+        margin = self.length(c.margin)
+        if not isinstance(c, RasterFile):
+            suffixes = (".csv", ".txt") if c.type == "points" else None
+            return CarrierSpec(c.type, file=self.file(c.file, "carrier.file", suffixes), margin=margin)
+        if isinstance(c.direction, str):
+            direction = np.array(AXES[c.direction])
+        else:
+            d = np.array(c.direction, dtype=float)
+            norm = np.linalg.norm(d)
+            if norm < 1e-12:
+                raise self.error("the direction vector must not be zero", "carrier.direction")
+            direction = d / norm
+        return CarrierSpec("raster", direction=direction, step_over=self.length(c.step_over), passes=c.passes,
+                           margin=margin)
+
+    def pattern(self, p: PatternFile) -> PatternSpec:
+        corner = None if p.corner_radius is None else 0.0 if p.corner_radius == "sharp" else p.corner_radius
+        pattern = PatternSpec(p.type, self.length(p.R), self.length(p.a), self.length(p.pitch),
+                              p.samples_per_loop, None if corner is None else self.length(corner))
+        # the largest rounding: blends of half-width 0.12 loop (wider ones would overlap), v^2/A = 4 R d / (1 - 2 d)
+        largest = 4 * pattern.R * 0.12 / (1 - 2 * 0.12)
+        if pattern.corner_radius is not None and pattern.corner_radius > largest * (1 + 1e-9):
+            u = self.units
+            raise self.error(f"{pattern.corner_radius / self.scale:g} {u} is more than the largest rounding of "
+                             f"this pattern ({largest / self.scale:.4g} {u} at R = {pattern.R / self.scale:g} {u})",
+                             "pattern.corner_radius")
+        return pattern
+
+    def process(self, p: ProcessFile) -> ProcessSpec:
+        return ProcessSpec(float(p.loop_time), 0.02 if p.approach is None else self.length(p.approach),
+                           0.1 if p.clearance is None else self.length(p.clearance),
+                           # Preston coefficient in (cell length unit)^2/N, e.g. mm^2/N
+                           None if p.preston is None else p.preston * self.scale ** 2,
+                           None if p.force is None else float(p.force))
+
+    def obstacles(self, obstacles: list[Obstacle]) -> tuple[ObstacleSpec, ...]:
+        out: list[ObstacleSpec] = []
+        for i, o in enumerate(obstacles):
+            name = f"obstacle{i}" if o.name is None else o.name
+            if name in {x.name for x in out}:
+                raise self.error(f"duplicate obstacle name {name!r}", f"obstacles[{i}].name")
+            out.append(self.obstacle(o, name, f"obstacles[{i}]"))
+        return tuple(out)
+
+    def obstacle(self, o: Obstacle, name: str, key: str) -> ObstacleSpec:
+        pose = self.pose(o.pose)
+        if isinstance(o, BoxFile):
+            return ObstacleSpec(name, o.type, pose, size=self.lengths(o.size))
+        if isinstance(o, CylinderObstacleFile):
+            return ObstacleSpec(name, o.type, pose, radius=self.length(o.radius), length=self.length(o.length))
+        if isinstance(o, SphereObstacleFile):
+            return ObstacleSpec(name, o.type, pose, radius=self.length(o.radius))
+        return ObstacleSpec(name, o.type, pose, file=self.file(o.file, f"{key}.file", MESH_SUFFIXES))
+
+    def export(self, e: ExportFile | None) -> ExportSpec:
+        if e is None:
+            return ExportSpec()
+        formats = ("csv",) if e.formats is None else tuple(dict.fromkeys(e.formats))
+        tolerance = 1e-4 if e.controller_tolerance is None else self.length(e.controller_tolerance)
+        return ExportSpec(formats, float(e.sample_time), tolerance)
 
 
-def _direction(r: Reader, key: str) -> np.ndarray:
-    n = r._get(key, True)
-    v = n.value
-    if isinstance(v, str):
-        axes = {"x": [1, 0, 0], "y": [0, 1, 0], "-x": [-1, 0, 0], "-y": [0, -1, 0]}
-        if v not in axes:
-            raise n.error(f"unknown direction {v!r}; expected x, y, -x, -y or a vector [x, y, z]")
-        return np.array(axes[v], dtype=float)
-    d = r.vector(key, 3)
-    norm = np.linalg.norm(d)
-    if norm < 1e-12:
-        raise n.error("the direction vector must not be zero")
-    return d / norm
+def _limits(lim: LimitsFile | None) -> LimitsSpec:
+    if lim is None:
+        return LimitsSpec()
+    return LimitsSpec(float(lim.velocity_scale), float(lim.acceleration_scale))

@@ -21,8 +21,10 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize
 
-from robotpolish.cell.loader import Node, Reader, read_yaml
+from robotpolish.cell.loader import read_yaml
+from robotpolish.cell.schema import line_of, validate
 from robotpolish.errors import CellError, RobotError
+from robotpolish.model.robot_file import JointRangeFile, RobotDefinitionFile
 
 log = logging.getLogger(__name__)
 
@@ -207,22 +209,6 @@ def _read_urdf(urdf: Path, file: Path, key: str, line: int | None) -> _UrdfInfo:
 # --------------------------------------------------------------------------- loading
 
 
-def _joint_range(r) -> tuple[np.ndarray, np.ndarray]:
-    """``{lower: [...], upper: [...]}`` [deg] of a robot file, per axis, in radians: checked and done."""
-    lower = r.vector("lower", N_AXES, angle=True)
-    upper = r.vector("upper", N_AXES, angle=True)
-    r.done()
-    if np.any(lower >= upper):
-        raise r.node.error("every lower limit must be below its upper limit")
-    return lower, upper
-
-
-def _as_robot_error(exc: CellError) -> RobotError:
-    if isinstance(exc, RobotError):
-        return exc
-    return RobotError(exc.reason, exc.file, exc.key, exc.line)
-
-
 def library_names() -> list[str]:
     """Names of the robots in ``robots/`` (sorted)."""
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
@@ -267,122 +253,126 @@ def _load_file(file: Path) -> RobotDefinition:
 
 
 def _parse(file: Path) -> RobotDefinition:
+    """The definition file validated (:class:`RobotDefinitionFile`), checked against its URDF, in SI."""
     try:
         data, lines = read_yaml(file)
         if data is None:
             raise RobotError("the robot definition file is empty", file)
-        r = Reader(Node(data, "", 1, file, lines), 1.0)
-        name = r.str("name")
-        description = r.str("description", required=False, default="")
-        source = r.str("source", required=False, default="")
-        reach = r.number("reach", required=False, positive=True)
+        return _Definition(validate(RobotDefinitionFile, data, lines, file), file, lines).robot()
+    except CellError as exc:
+        raise exc if isinstance(exc, RobotError) else RobotError(exc.reason, exc.file, exc.key, exc.line) from None
 
-        un = r._get("urdf", True)
-        if not isinstance(un.value, str):
-            raise un.error("expected a URDF path or package:path")
-        urdf, package_dirs = _resolve_urdf(un.value, file)
+
+def _degrees(v: list[float] | None) -> np.ndarray:
+    """(6,) angles [deg] of a robot file in radians (0 where not given)."""
+    return np.zeros(N_AXES) if v is None else np.radians(np.array(v, dtype=float))
+
+
+class _Definition:
+    """A validated robot file checked against its URDF; errors name the key and its line."""
+
+    def __init__(self, f: RobotDefinitionFile, file: Path, lines: dict):
+        self.f, self.file, self.lines = f, file, lines
+
+    def error(self, message: str, key: str | None = None) -> RobotError:
+        return RobotError(message, self.file, key, line_of(self.lines, key or ""))
+
+    def robot(self) -> RobotDefinition:
+        f = self.f
+        urdf, package_dirs = _resolve_urdf(f.urdf, self.file)
         if not urdf.is_file():
-            raise un.error(f"URDF not found: {urdf}")
-        info = _read_urdf(urdf, file, un.path, un.line)
-
-        fn = r._get("flange", True)
-        flange = r.str("flange")
-        if flange not in info.links:
-            raise fn.error(f"flange {flange!r} is not a link of {urdf.name}; links: {', '.join(info.links)}")
-
-        jn = r._get("joints", True)
-        if not isinstance(jn.value, list) or len(jn.value) != N_AXES:
-            got = len(jn.value) if isinstance(jn.value, list) else repr(jn.value)
-            raise jn.error(f"expected a list of {N_AXES} joint names, got {got}")
-        movable = [k for k, v in info.joints.items() if v[0] in ("revolute", "continuous", "prismatic")]
-        for i, j in enumerate(jn.value):
-            if j not in info.joints or info.joints[j][0] not in ("revolute", "continuous"):
-                raise jn.error(f"joint {j!r} is not a revolute joint of {urdf.name}; joints: {', '.join(movable)}", i)
-        joints = tuple(jn.value)
-        if len(set(joints)) != N_AXES:
-            raise jn.error("joint names must be distinct")
-        extra = [m for m in movable if m not in joints]
-        if extra:
-            raise jn.error(f"{urdf.name} has movable joints not listed here: {', '.join(extra)}")
-        _check_chain(info, joints, flange, jn)
-
+            raise self.error(f"URDF not found: {urdf}", "urdf")
+        info = _read_urdf(urdf, self.file, "urdf", line_of(self.lines, "urdf"))
+        joints = self.joints(info, urdf.name)
         lower = np.array([info.joints[j][3] for j in joints])
         upper = np.array([info.joints[j][4] for j in joints])
         for i, j in enumerate(joints):
             if info.joints[j][0] == "continuous" or not np.isfinite(lower[i]) or not np.isfinite(upper[i]):
                 lower[i], upper[i] = -2 * np.pi, 2 * np.pi
-        urdf_vel = np.array([info.joints[j][5] for j in joints])
+        velocity = self.velocity(np.array([info.joints[j][5] for j in joints]))
+        if f.limits.position is not None:  # optional override [deg]
+            lower, upper = self.joint_range(f.limits.position, "limits.position")
+        home = _degrees(f.home)
+        self.check_home(home, lower, upper, joints, "")
+        controller = self.controller()
+        self.check_home(controller.to_controller(home), *controller.ranges(lower, upper), joints,
+                        " in the controller's convention")
+        return RobotDefinition(f.name, self.file, urdf, package_dirs, f.flange, joints, home, lower, upper, velocity,
+                               _degrees(f.limits.acceleration), _degrees(f.limits.jerk), controller,
+                               self.disabled_pairs(info, urdf.name), f.description, f.source,
+                               None if f.reach is None else float(f.reach))
 
-        home = r.vector("home", N_AXES, angle=True)
-        lim = r.sub("limits")
-        velocity = lim.vector("velocity", N_AXES, required=False, angle=True, positive=True)
-        if velocity is None:
-            if not np.all(np.isfinite(urdf_vel) & (urdf_vel > 0)):
-                raise lim.node.error("the URDF has no velocity limit for every joint; give limits.velocity",
-                                     "velocity")
-            velocity = urdf_vel
-        acceleration = lim.vector("acceleration", N_AXES, angle=True, positive=True)
-        jerk = lim.vector("jerk", N_AXES, angle=True, positive=True)
-        pos = lim.sub("position", required=False)  # optional override [deg]: {lower: [...], upper: [...]}
-        if pos:
-            lower, upper = _joint_range(pos)
-        lim.done()
+    def joints(self, info: _UrdfInfo, urdf: str) -> tuple[str, ...]:
+        """The joint names: the URDF's revolute joints from its root link to the flange, in order."""
+        flange, joints = self.f.flange, tuple(self.f.joints)
+        if flange not in info.links:
+            raise self.error(f"flange {flange!r} is not a link of {urdf}; links: {', '.join(info.links)}", "flange")
+        movable = [k for k, v in info.joints.items() if v[0] in ("revolute", "continuous", "prismatic")]
+        for i, j in enumerate(joints):
+            if j not in info.joints or info.joints[j][0] not in ("revolute", "continuous"):
+                raise self.error(f"joint {j!r} is not a revolute joint of {urdf}; joints: {', '.join(movable)}",
+                                 f"joints[{i}]")
+        if len(set(joints)) != N_AXES:
+            raise self.error("joint names must be distinct", "joints")
+        extra = [m for m in movable if m not in joints]
+        if extra:
+            raise self.error(f"{urdf} has movable joints not listed here: {', '.join(extra)}", "joints")
+        chain = _chain(info, flange)
+        if chain != joints:
+            raise self.error(f"joints must be the chain from {info.root} to {flange} in order: {', '.join(chain)}",
+                             "joints")
+        return joints
+
+    def velocity(self, urdf_velocity: np.ndarray) -> np.ndarray:
+        """(6,) joint velocity limits [rad/s]: the file's, else the URDF's."""
+        if self.f.limits.velocity is not None:
+            return _degrees(self.f.limits.velocity)
+        if not np.all(np.isfinite(urdf_velocity) & (urdf_velocity > 0)):
+            raise self.error("the URDF has no velocity limit for every joint; give limits.velocity", "limits.velocity")
+        return urdf_velocity
+
+    def joint_range(self, r: JointRangeFile, key: str) -> tuple[np.ndarray, np.ndarray]:
+        """``{lower: [...], upper: [...]}`` [deg] in radians, each lower below its upper."""
+        lower, upper = _degrees(r.lower), _degrees(r.upper)
+        if np.any(lower >= upper):
+            raise self.error("every lower limit must be below its upper limit", key)
+        return lower, upper
+
+    def check_home(self, home: np.ndarray, lower: np.ndarray, upper: np.ndarray, joints: tuple[str, ...],
+                   convention: str) -> None:
+        """The home pose within the joint ranges (a tolerance of 1e-9 rad in the controller's convention)."""
+        tol = 1e-9 if convention else 0.0
         for i in range(N_AXES):
-            if not lower[i] <= home[i] <= upper[i]:
-                raise r.node.error(f"home of {joints[i]} is {np.degrees(home[i]):.3f} deg, outside the limits "
-                                   f"[{np.degrees(lower[i]):.3f}, {np.degrees(upper[i]):.3f}] deg", f"home[{i}]")
+            if not lower[i] - tol <= home[i] <= upper[i] + tol:
+                raise self.error(f"home of {joints[i]} is {np.degrees(home[i]):.3f} deg{convention}, outside "
+                                 f"{'its range' if convention else 'the limits'} [{np.degrees(lower[i]):.3f}, "
+                                 f"{np.degrees(upper[i]):.3f}] deg", f"home[{i}]")
 
-        c = r.sub("controller")
-        language = c.str("language", choices=LANGUAGES)
-        sn = c._get("sign", False)
-        sign = c.vector("sign", N_AXES, required=False, default=np.ones(N_AXES))
-        if sn is not None and not np.all(np.isin(sign, (-1.0, 1.0))):
-            raise sn.error("every sign must be 1 or -1")
-        offset = c.vector("offset", N_AXES, required=False, default=np.zeros(N_AXES), angle=True)
-        sample_time = c.number("sample_time", required=False, positive=True, maximum=1.0)
-        j23 = c.number("j23_factor", required=False, default=0.0)
-        crange = c.sub("limits", required=False)  # the maker's joint ranges, controller convention [deg]
+    def controller(self) -> Controller:
+        c = self.f.controller
+        sign = np.ones(N_AXES) if c.sign is None else np.array(c.sign, dtype=float)
+        if not np.all(np.isin(sign, (-1.0, 1.0))):
+            raise self.error("every sign must be 1 or -1", "controller.sign")
         c_lower = c_upper = None
-        if crange:
-            c_lower, c_upper = _joint_range(crange)
-        elif j23:
-            raise c.node.error("a J2/J3 coupling (j23_factor) needs the controller's own joint ranges: "
-                               "controller.limits {lower: [...], upper: [...]} [deg]")
-        c.done()
-        controller = Controller(language, sign, offset, sample_time, j23, c_lower, c_upper)
-        c_home = controller.to_controller(home)
-        lo_c, hi_c = controller.ranges(lower, upper)
-        for i in range(N_AXES):
-            if not lo_c[i] - 1e-9 <= c_home[i] <= hi_c[i] + 1e-9:
-                raise r.node.error(f"home of {joints[i]} is {np.degrees(c_home[i]):.3f} deg in the controller's "
-                                   f"convention, outside its range [{np.degrees(lo_c[i]):.3f}, "
-                                   f"{np.degrees(hi_c[i]):.3f}] deg", f"home[{i}]")
+        if c.limits is not None:  # the maker's joint ranges, controller convention [deg]
+            c_lower, c_upper = self.joint_range(c.limits, "controller.limits")
+        elif c.j23_factor:
+            raise self.error("a J2/J3 coupling (j23_factor) needs the controller's own joint ranges: "
+                             "controller.limits {lower: [...], upper: [...]} [deg]", "controller")
+        sample_time = None if c.sample_time is None else float(c.sample_time)
+        return Controller(c.language, sign, _degrees(c.offset), sample_time, float(c.j23_factor), c_lower, c_upper)
 
-        disabled: list[tuple[str, str]] = []
-        col = r.sub("collision", required=False)
-        if col:
-            dn = col._get("disabled_pairs", False)
-            if dn is not None:
-                if not isinstance(dn.value, list):
-                    raise dn.error("expected a list of [link, link] pairs")
-                for i, p in enumerate(dn.value):
-                    if not (isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p)):
-                        raise dn.error("expected a pair [link, link]", i)
-                    for x in p:
-                        if x not in info.links:
-                            raise dn.error(f"link {x!r} is not in {urdf.name}", i)
-                    disabled.append((p[0], p[1]))
-            col.done()
-        r.done()
-    except CellError as exc:
-        raise _as_robot_error(exc) from None
-
-    return RobotDefinition(name, file, urdf, package_dirs, flange, joints, home, lower, upper, velocity,
-                           acceleration, jerk, controller, tuple(disabled), description, source, reach)
+    def disabled_pairs(self, info: _UrdfInfo, urdf: str) -> tuple[tuple[str, str], ...]:
+        pairs = [] if self.f.collision is None else self.f.collision.disabled_pairs or []
+        for i, p in enumerate(pairs):
+            for x in p:
+                if x not in info.links:
+                    raise self.error(f"link {x!r} is not in {urdf}", f"collision.disabled_pairs[{i}]")
+        return tuple((p[0], p[1]) for p in pairs)
 
 
-def _check_chain(info: _UrdfInfo, joints, flange: str, node) -> None:
-    """The listed joints must be the chain root -> flange, in that order."""
+def _chain(info: _UrdfInfo, flange: str) -> tuple[str, ...]:
+    """The movable joints from the URDF's root link to ``flange``, in order."""
     parent_of = {v[2]: (k, v[1]) for k, v in info.joints.items()}
     chain = []
     link = flange
@@ -390,9 +380,7 @@ def _check_chain(info: _UrdfInfo, joints, flange: str, node) -> None:
         jname, link = parent_of[link]
         if info.joints[jname][0] != "fixed":
             chain.append(jname)
-    chain.reverse()
-    if tuple(chain) != tuple(joints):
-        raise node.error(f"joints must be the chain from {info.root} to {flange} in order: {', '.join(chain)}")
+    return tuple(reversed(chain))
 
 
 def list_robots() -> list[RobotDefinition]:

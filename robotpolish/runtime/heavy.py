@@ -1,6 +1,7 @@
 """The heavy imports, in one place, each made on first use.
 
-placo, toppra, matplotlib and meshcat take from 0.3 to 1 s to import (toppra also logs at INFO);
+placo, toppra, matplotlib and meshcat take from 0.3 to 1 s to import (toppra also logs at INFO),
+pydantic 0.1 s;
 a command that does not need one (``robotpolish robots``, ``toolpath``, a child process that
 only checks) should not pay for it. Every other import in robotpolish is at module level.
 """
@@ -62,5 +63,13 @@ def ray():
     """The ray module (the optional engine of ``place`` and ``sweep``: ``pip install -e ".[sweep]"``);
     ImportError without it."""
     import ray as mod
+
+    return mod
+
+
+@functools.cache
+def pydantic():
+    """The pydantic module (validates the cell and robot files, writes their JSON Schema)."""
+    import pydantic as mod
 
     return mod

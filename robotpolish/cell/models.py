@@ -1,0 +1,368 @@
+"""The cell file, key by key, as pydantic validates it (docs/cell-format.md): one dataclass per
+section, every key typed and bounded, unknown keys refused.
+
+Values are as the file gives them: lengths in the file's ``units`` (``[units]``: mm by default),
+angles in degrees. :mod:`robotpolish.cell.parse` turns a validated :class:`CellFile` into a
+:class:`~robotpolish.cell.spec.Cell` in SI. The classes are standard-library dataclasses and their
+bounds :class:`Rule` metadata, so this module does not import pydantic (0.1 s, imported on first
+validation through :mod:`robotpolish.runtime.heavy`); :mod:`robotpolish.cell.schema` validates
+with them and writes their JSON Schema.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar, Literal
+
+from robotpolish.cell.loader import MAX_NUMBER
+
+
+class Rule:
+    """Bounds of a key's value, as pydantic-core schema constraints (``strict``, ``gt``, ``ge``,
+    ``le``, ``min_length``, ``max_length``) set on the key's validator when pydantic builds it
+    (pydantic calls ``__get_pydantic_core_schema__`` on annotation metadata)."""
+
+    def __init__(self, **constraints: Any):
+        self.constraints = constraints
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        schema = handler(source)
+        schema.update(self.constraints)
+        return schema
+
+
+#: pydantic's configuration of every section: unknown keys refused, no NaN or infinity, the
+#: docstring under a key is its description in the JSON Schema
+FILE_CONFIG: dict[str, Any] = {"extra": "forbid", "allow_inf_nan": False, "use_attribute_docstrings": True}
+
+# numbers are numbers (no "16" or true for 16), text is text; magnitudes at most MAX_NUMBER
+Number = Annotated[float, Rule(strict=True, ge=-MAX_NUMBER, le=MAX_NUMBER)]
+Positive = Annotated[float, Rule(strict=True, gt=0, le=MAX_NUMBER)]
+NonNegative = Annotated[float, Rule(strict=True, ge=0, le=MAX_NUMBER)]
+Count = Annotated[int, Rule(strict=True, gt=0, le=MAX_NUMBER)]
+Scale = Annotated[float, Rule(strict=True, gt=0, le=1)]
+Text = Annotated[str, Rule(strict=True)]
+Vector2 = Annotated[list[Positive], Rule(min_length=2, max_length=2)]
+Vector3 = Annotated[list[Number], Rule(min_length=3, max_length=3)]
+PositiveVector3 = Annotated[list[Positive], Rule(min_length=3, max_length=3)]
+Vector6 = Annotated[list[Number], Rule(min_length=6, max_length=6)]
+
+PatternType = Literal["trochoid", "spade", "triangular"]
+ExportFormat = Literal["csv", "urscript", "krl", "rapid", "fanuc", "sinumerik"]
+Units = Literal["mm", "m"]
+
+
+@dataclass(frozen=True)
+class PoseFile:
+    """A placement: translation, then fixed-axis roll-pitch-yaw (URDF convention)."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    xyz: Vector3 | None = None
+    """translation [units]; default [0, 0, 0]"""
+    rpy: Vector3 | None = None
+    """roll, pitch, yaw about the fixed x, y, z axes [deg]; default [0, 0, 0]"""
+
+
+@dataclass(frozen=True)
+class RobotFile:
+    """The robot: a library model or a robot definition file, and where its base stands."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    model: Text
+    """a library name (robotpolish robots) or a robot definition file (.yaml), relative to this file"""
+    base: PoseFile | None = None
+    """robot base frame in the world; default the identity"""
+    home: Vector6 | None = None
+    """home joint angles [deg]; default the robot file's home"""
+
+
+@dataclass(frozen=True)
+class HolderFile:
+    """The tool holder: a cylinder coaxial with the abrasive, on its +z side."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    radius: Positive
+    """[units]"""
+    length: NonNegative
+    """from the abrasive's end to the spindle body [units]"""
+
+
+@dataclass(frozen=True)
+class SpindleFile:
+    """The spindle body: a cylinder coaxial with the abrasive, beyond the holder."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    radius: Positive
+    """[units]"""
+    length: Positive
+    """[units]"""
+
+
+@dataclass(frozen=True)
+class ToolFile:
+    """The spindle and its cylindrical abrasive, used on its flank. Exactly one of ``mount`` (the
+    robot holds the tool) and ``pose`` (a spindle fixed in the cell; the robot holds the part by
+    workpiece.mount). The tool frame's z axis is the spindle axis, its origin (the TCP) at
+    mid-length of the abrasive."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    radius: Positive
+    """abrasive radius r [units]"""
+    length: Positive
+    """abrasive length [units]"""
+    penetration: Positive
+    """nominal interference d0 with the surface [units]; smaller than the radius"""
+    spindle_rpm: Positive
+    """spindle speed [1/min]"""
+    mount: PoseFile | None = None
+    """tool frame in the flange frame (the robot holds the tool)"""
+    pose: PoseFile | None = None
+    """tool frame in the world (a spindle fixed in the cell)"""
+    holder: HolderFile | None = None
+    """default: radius half the abrasive's, length 0.1 m"""
+    spindle: SpindleFile | None = None
+    """default: radius 0.04 m, length 0.15 m"""
+    stiffness: Positive | None = None
+    """Winkler modulus of the abrasive, pressure per interference [N/units^3]; default none (no removal figures)"""
+    g_ratio: Positive | None = None
+    """part volume removed per tool volume worn [-]"""
+
+
+@dataclass(frozen=True)
+class PlaneFile:
+    """A rectangle in the part frame's xy plane, centred on its origin, normal +z."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["plane"]
+    size: Vector2
+    """extent along x and y [units]"""
+
+
+@dataclass(frozen=True)
+class CylinderFile:
+    """A patch of a cylinder about the part frame's x axis, outward normals."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["cylinder"]
+    radius: Positive
+    """[units]"""
+    length: Positive
+    """along the axis [units]"""
+    angle: Annotated[float, Rule(strict=True, gt=0, le=360)]
+    """angular span [deg]"""
+
+
+@dataclass(frozen=True)
+class SphereFile:
+    """A spherical cap about the part frame's +z axis."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["sphere"]
+    radius: Positive
+    """[units]"""
+    angle: Annotated[float, Rule(strict=True, gt=0, le=180)]
+    """cap half-angle [deg]"""
+
+
+@dataclass(frozen=True)
+class MeshFile:
+    """A triangle mesh in part-frame coordinates [units]."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["mesh"]
+    file: Text
+    """STL or OBJ file, relative to this file"""
+
+
+@dataclass(frozen=True)
+class WorkpieceFile:
+    """The part: its surface in the part frame, and where the part frame is: ``pose`` (a part
+    fixed in the cell, with tool.mount) or ``mount`` (the part in hand, with tool.pose)."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    surface: PlaneFile | CylinderFile | SphereFile | MeshFile
+    pose: PoseFile | None = None
+    """part frame in the world; default the identity"""
+    mount: PoseFile | None = None
+    """part frame in the flange frame (the robot holds the part against a fixed tool)"""
+
+
+@dataclass(frozen=True)
+class RasterFile:
+    """Parallel carrier passes on the surface."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["raster"]
+    direction: Literal["x", "y", "-x", "-y"] | Vector3
+    """pass direction in the part frame: an axis or a vector (normalised)"""
+    step_over: Positive
+    """distance between passes, on the surface [units]"""
+    passes: Count | None = None
+    """number of passes; default as many as fit"""
+    margin: NonNegative = 0.0
+    """keep-out from the surface border [units]"""
+
+
+@dataclass(frozen=True)
+class PointsFile:
+    """Carrier passes from a CSV file of points and tool axes."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["points"]
+    file: Text
+    """CSV or TXT file (x, y, z, i, j, k per row [units]), relative to this file"""
+    margin: NonNegative = 0.0
+    """keep-out from the surface border [units]"""
+
+
+@dataclass(frozen=True)
+class CldataFile:
+    """Carrier passes from a CAM system's APT/CLDATA file."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["cldata"]
+    file: Text
+    """APT/CLDATA file, relative to this file"""
+    margin: NonNegative = 0.0
+    """keep-out from the surface border [units]"""
+
+
+@dataclass(frozen=True)
+class PatternFile:
+    """The elementary pattern repeated along the carrier (docs/design.md §2)."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: PatternType
+    R: Positive
+    """half amplitude along the tool axis, in the pattern plane [units]"""
+    a: Positive
+    """feed per loop in the pattern plane [units]"""
+    pitch: Positive
+    """carrier length per loop [units]"""
+    samples_per_loop: Annotated[int, Rule(strict=True, ge=8, le=MAX_NUMBER)] = 64
+    """tool poses per loop"""
+    corner_radius: NonNegative | Literal["sharp"] | None = None
+    """rounding of the Spade/Triangular reversals [units], or sharp; default chosen per pattern"""
+
+
+@dataclass(frozen=True)
+class ProcessFile:
+    """Timing and motion between the passes."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    loop_time: Positive
+    """time per loop while polishing [s]"""
+    approach: Positive | None = None
+    """approach and retract distance along the surface normal [units]; default 0.02 m"""
+    clearance: NonNegative | None = None
+    """transit height above the approach points [units] (0: no transit points); default 0.1 m"""
+    preston: Positive | None = None
+    """Preston coefficient [units^2/N]: removal depth rate = preston x pressure x surface speed"""
+    force: Positive | None = None
+    """normal force of a force-controlled flange [N]; default none (position control)"""
+
+
+@dataclass(frozen=True)
+class LimitsFile:
+    """Fractions of the robot's joint limits the plan may use."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    velocity_scale: Scale = 1.0
+    """of the joint velocity limits [-]"""
+    acceleration_scale: Scale = 1.0
+    """of the joint acceleration (and jerk) limits [-]"""
+
+
+@dataclass(frozen=True)
+class BoxFile:
+    """A box centred on its pose."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["box"]
+    size: PositiveVector3
+    """extent along the box's x, y, z [units]"""
+    name: Text | None = None
+    """default obstacle<i>; names are distinct"""
+    pose: PoseFile | None = None
+    """default the identity"""
+
+
+@dataclass(frozen=True)
+class CylinderObstacleFile:
+    """A cylinder centred on its pose, axis along its z."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["cylinder"]
+    radius: Positive
+    """[units]"""
+    length: Positive
+    """[units]"""
+    name: Text | None = None
+    """default obstacle<i>; names are distinct"""
+    pose: PoseFile | None = None
+    """default the identity"""
+
+
+@dataclass(frozen=True)
+class SphereObstacleFile:
+    """A sphere centred on its pose."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["sphere"]
+    radius: Positive
+    """[units]"""
+    name: Text | None = None
+    """default obstacle<i>; names are distinct"""
+    pose: PoseFile | None = None
+    """default the identity"""
+
+
+@dataclass(frozen=True)
+class MeshObstacleFile:
+    """A triangle mesh in the obstacle's frame [units]."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    type: Literal["mesh"]
+    file: Text
+    """STL or OBJ file, relative to this file"""
+    name: Text | None = None
+    """default obstacle<i>; names are distinct"""
+    pose: PoseFile | None = None
+    """default the identity"""
+
+
+@dataclass(frozen=True)
+class ExportFile:
+    """The programs and files written."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    formats: Annotated[list[ExportFormat], Rule(min_length=1)] | None = None
+    """default [csv]"""
+    sample_time: Annotated[float, Rule(strict=True, gt=0, le=1)] = 0.008
+    """time step of the exported trajectory [s]"""
+    controller_tolerance: Positive | None = None
+    """predicted deviation of the controller's path allowed [units]; default 1e-4 m"""
+
+
+Obstacle = BoxFile | CylinderObstacleFile | SphereObstacleFile | MeshObstacleFile
+
+
+@dataclass(frozen=True)
+class CellFile:
+    """A robotpolish cell file: a robotic polishing cell and the job to plan in it."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    name: Text
+    """the cell's name (in reports and program headers)"""
+    robot: RobotFile
+    tool: ToolFile
+    workpiece: WorkpieceFile
+    carrier: RasterFile | PointsFile | CldataFile
+    pattern: PatternFile
+    process: ProcessFile
+    units: Units = "mm"
+    """unit of every length in this file ([units] in the descriptions)"""
+    limits: LimitsFile | None = None
+    obstacles: list[Obstacle] | None = None
+    """fixed obstacles the collision check tests the robot, tool and part against"""
+    export: ExportFile | None = None

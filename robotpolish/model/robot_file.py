@@ -1,0 +1,95 @@
+"""A robot definition file (``robots/<model>.yaml``), key by key, as pydantic validates it: angles
+in degrees, unknown keys refused. :mod:`robotpolish.model.robots` checks it against its URDF and
+turns it into a :class:`~robotpolish.model.robots.RobotDefinition` in SI."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar, Literal
+
+from robotpolish.cell.models import FILE_CONFIG, Number, Positive, Rule, Text, Vector6
+
+PositiveVector6 = Annotated[list[Positive], Rule(min_length=6, max_length=6)]
+JointNames = Annotated[list[Text], Rule(min_length=6, max_length=6)]
+LinkPair = Annotated[list[Text], Rule(min_length=2, max_length=2)]
+
+
+@dataclass(frozen=True)
+class JointRangeFile:
+    """Joint position ranges, per axis."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    lower: Vector6
+    """[deg]"""
+    upper: Vector6
+    """[deg]; each above its lower limit"""
+
+
+@dataclass(frozen=True)
+class JointLimitsFile:
+    """Velocity, acceleration and jerk limits per axis (and optionally the position limits)."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    acceleration: PositiveVector6
+    """[deg/s^2]"""
+    jerk: PositiveVector6
+    """[deg/s^3]"""
+    velocity: PositiveVector6 | None = None
+    """[deg/s]; default the URDF's"""
+    position: JointRangeFile | None = None
+    """model joint ranges; default the URDF's"""
+
+
+@dataclass(frozen=True)
+class ControllerFile:
+    """How the robot's controller numbers its axes: controller angle = sign x model angle + offset,
+    after the J2/J3 coupling J3' = J3 - j23_factor x J2."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    language: Literal["urscript", "krl", "rapid", "fanuc"]
+    """the controller's program language"""
+    sign: Vector6 | None = None
+    """+1 or -1 per axis; default all +1"""
+    offset: Vector6 | None = None
+    """[deg]; default all 0"""
+    sample_time: Annotated[float, Rule(strict=True, gt=0, le=1)] | None = None
+    """the controller's interpolation period [s]"""
+    j23_factor: Number = 0.0
+    """J2/J3 coupling of a parallel linkage [-] (FANUC: 1); needs limits"""
+    limits: JointRangeFile | None = None
+    """the maker's joint ranges in the controller's convention"""
+
+
+@dataclass(frozen=True)
+class CollisionFile:
+    """Self-collision checking."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    disabled_pairs: list[LinkPair] | None = None
+    """link pairs not checked against each other (adjacent links)"""
+
+
+@dataclass(frozen=True)
+class RobotDefinitionFile:
+    """A robotpolish robot definition: a URDF and what the URDF does not say."""
+
+    __pydantic_config__: ClassVar[dict[str, Any]] = FILE_CONFIG
+    name: Text
+    """model name"""
+    urdf: Text
+    """a URDF beside this file, or package:path of an installed package's robots/ folder"""
+    flange: Text
+    """the URDF link the tool mount is relative to (z out of the flange)"""
+    joints: JointNames
+    """the six revolute joints from the root link to the flange, in order"""
+    home: Vector6
+    """home joint angles [deg]"""
+    limits: JointLimitsFile
+    controller: ControllerFile
+    description: Text = ""
+    """one line: maker, model, payload, reach"""
+    source: Text = ""
+    """where the kinematics and limits come from"""
+    reach: Positive | None = None
+    """the maker's reach figure [m]"""
+    collision: CollisionFile | None = None
