@@ -300,3 +300,24 @@ def test_ur_zero_pose_is_the_arm_stretched_along_base_x():
     M = _fk(robot, np.zeros(6))
     assert np.allclose(M.translation, [0.612 + 0.5723, 0.163941 + 0.0922, 0.1273 - 0.1157], atol=TOL)
     assert np.allclose(M.rotation[:, 2], [0, 1, 0], atol=1e-9)
+
+
+def test_a_urdf_joint_without_a_parent_link(tmp_path):
+    urdf = (ROBOTS_DIR / "kr16" / "kr16.urdf").read_text()
+    start = urdf.index("<parent ", urdf.index('<joint name="joint_a3"'))
+    (tmp_path / "kr16.urdf").write_text(urdf[:start] + urdf[urdf.index("/>", start) + 2:])
+    f = tmp_path / "robot.yaml"
+    f.write_text(GOOD.replace(f"urdf: {ROBOTS_DIR}/kr16/kr16.urdf", "urdf: kr16.urdf"))
+    with pytest.raises(RobotError) as e:
+        load_robot(str(f))
+    assert e.value.key == "urdf" and e.value.line == 9 and "joint 'joint_a3' needs <parent link=...>" in str(e.value)
+
+
+def test_wrong_values_name_the_key_and_line(tmp_path):
+    e = _bad(tmp_path, "language: krl", "language: gcode")
+    assert (e.key, e.line) == ("controller.language", 24)
+    assert str(e).endswith("controller.language: unknown value 'gcode'; expected one of urscript, krl, rapid, fanuc")
+    e = _bad(tmp_path, "    - [link_5, link_6]", "    - [link_5]")
+    assert e.key == "collision.disabled_pairs[5]" and "expected a list of 2 names, got a list of 1" in str(e)
+    e = _bad(tmp_path, "lower: [-185,", "lower: [185,")
+    assert e.key == "controller.limits" and "every lower limit must be below its upper limit" in str(e)

@@ -31,9 +31,9 @@ class Rule:
         return schema
 
 
-#: pydantic's configuration of every section: unknown keys refused, no NaN or infinity, the
-#: docstring under a key is its description in the JSON Schema
-FILE_CONFIG: dict[str, Any] = {"extra": "forbid", "allow_inf_nan": False, "use_attribute_docstrings": True}
+#: pydantic's configuration of every section: unknown keys refused, no NaN or infinity (the
+#: docstring under a key is its description in the JSON Schema: :func:`robotpolish.cell.schema.json_schema`)
+FILE_CONFIG: dict[str, Any] = {"extra": "forbid", "allow_inf_nan": False}
 
 # numbers are numbers (no "16" or true for 16), text is text; magnitudes at most MAX_NUMBER
 Number = Annotated[float, Rule(strict=True, ge=-MAX_NUMBER, le=MAX_NUMBER)]

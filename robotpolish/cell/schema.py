@@ -8,8 +8,12 @@ its line from the safe loader's line map, in plain words (``expected a number, g
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
 import re
+import sys
 import types
 import typing
 from pathlib import Path
@@ -202,9 +206,44 @@ def _step(tp: Any, part: Any) -> Any:
 
 
 def json_schema(model: type, title: str) -> dict:
-    """The JSON Schema (draft 2020-12) of a file validated by ``model``."""
+    """The JSON Schema (draft 2020-12) of a file validated by ``model``; the docstring under each
+    key of the models is the key's description."""
     schema = adapter(model).json_schema()
+    for name, d in [(model.__name__, schema), *schema.get("$defs", {}).items()]:
+        docs = _key_docstrings(sys.modules[model.__module__] if name == model.__name__ else _module_of(model, name))
+        for key, prop in d.get("properties", {}).items():
+            if key in docs.get(name, {}):
+                prop["description"] = docs[name][key]
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema, "title": title}
+
+
+def _module_of(model: type, name: str) -> Any:
+    """The module that defines the dataclass ``name`` used by ``model``."""
+    seen, todo = set(), [model]
+    while todo:
+        tp = todo.pop()
+        for m in _members(tp):
+            if dataclasses.is_dataclass(m) and isinstance(m, type) and m not in seen:
+                if m.__name__ == name:
+                    return sys.modules[m.__module__]
+                seen.add(m)
+                todo += typing.get_type_hints(m, include_extras=True).values()
+            elif typing.get_origin(m) is list:
+                todo += typing.get_args(m)
+    return sys.modules[model.__module__]
+
+
+@functools.cache
+def _key_docstrings(module: Any) -> dict[str, dict[str, str]]:
+    """{class: {key: the docstring under the key}} of a module's dataclasses (read from its source)."""
+    out: dict[str, dict[str, str]] = {}
+    for cls in ast.parse(inspect.getsource(module)).body:
+        if isinstance(cls, ast.ClassDef):
+            for a, b in zip(cls.body, cls.body[1:]):
+                if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr)
+                        and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)):
+                    out.setdefault(cls.name, {})[a.target.id] = inspect.cleandoc(b.value.value)
+    return out
 
 
 def cell_schema() -> dict:

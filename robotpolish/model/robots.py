@@ -159,7 +159,7 @@ def _package_share(package: str) -> Path:
         parts = Path(str(f)).parts
         if "share" in parts and package in parts:
             i = parts.index("share")
-            return Path(dist.locate_file(Path(*parts[: i + 1]))).resolve()
+            return Path(str(dist.locate_file(Path(*parts[: i + 1])))).resolve()
     raise RobotError(f"package {package!r} has no share/{package} folder")
 
 
@@ -191,13 +191,17 @@ def _read_urdf(urdf: Path, file: Path, key: str, line: int | None) -> _UrdfInfo:
     except (OSError, ET.ParseError) as exc:
         raise RobotError(f"cannot read URDF {urdf}: {exc}", file, key, line) from None
     root = tree.getroot()
-    links = tuple(l.get("name") for l in root.findall("link"))
+    links = tuple(str(l.get("name")) for l in root.findall("link"))
     joints = {}
     children = set()
     for j in root.findall("joint"):
         lim = j.find("limit")
         get = (lambda k, lim=lim: float(lim.get(k)) if lim is not None and lim.get(k) is not None else np.nan)
-        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        ends = [j.find(tag) for tag in ("parent", "child")]
+        parent, child = (e.get("link", "") if e is not None else "" for e in ends)
+        if not parent or not child:
+            raise RobotError(f"URDF {urdf}: joint {j.get('name')!r} needs <parent link=...> and <child link=...>",
+                             file, key, line)
         children.add(child)
         joints[j.get("name")] = (j.get("type"), parent, child, get("lower"), get("upper"), get("velocity"))
     roots = [l for l in links if l not in children]
