@@ -1,5 +1,6 @@
-"""The cell file: its values (:mod:`.spec`), the safe YAML reader with the line of every key
-(:mod:`.loader`) and the parser that checks every key and converts to SI (:mod:`.parse`)."""
+"""The cell file: its values in SI (:mod:`.spec`), the safe YAML reader with the line of every key
+(:mod:`.loader`), the file's keys as pydantic models (:mod:`.models`), their validation and JSON
+Schema (:mod:`.schema`), and the parser that converts a validated file to SI (:mod:`.parse`)."""
 
 from robotpolish.cell.parse import load_cell, parse_cell
 from robotpolish.cell.spec import (
