@@ -23,6 +23,7 @@ from robotpolish._version import __version__
 from robotpolish.cell.schema import cell_schema
 from robotpolish.cell.spec import PATTERN_TYPES
 from robotpolish.errors import CellError, RobotpolishError, Terminated
+from robotpolish.model.robot_file import robot_schema
 from robotpolish.model.robots import list_robots, load_robot, robot_summary
 from robotpolish.outputs.exporters import EXPORTERS, ProgramInfo, export_toolpath
 from robotpolish.outputs.folder import STOP_REQUESTED, check_output, output_dir, toolpath_csv_text
@@ -100,8 +101,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                        help="auto: Ray when installed (pip install -e '.[sweep]'), else serial")
         c.add_argument("--address", metavar="ADDR", help="join this Ray cluster (default: start a local one)")
     sub.add_parser("robots", help="list the robot library", description="list the robot library")
-    sub.add_parser("schema", help="print the JSON Schema of the cell file (for editors)",
-                   description="print the JSON Schema of the cell file: point an editor's YAML support at it")
+    sc = sub.add_parser("schema", help="print the JSON Schema of the cell file (for editors)",
+                        description="print the JSON Schema of the cell file: point an editor's YAML support at it")
+    sc.add_argument("--robot", action="store_true", help="the robot definition file's instead")
     return p
 
 
@@ -275,7 +277,7 @@ def cmd_robots(args, command: str) -> int:
 
 
 def cmd_schema(args, command: str) -> int:
-    print(json.dumps(cell_schema(), indent=2))
+    print(json.dumps(robot_schema() if args.robot else cell_schema(), indent=2))
     return 0
 
 

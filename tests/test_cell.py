@@ -127,10 +127,22 @@ def test_schema_command_prints_the_json_schema_of_every_example_cell(capsys):
         "type": "integer"}
     cells = sorted(CELLS.glob("*.yaml")) + sorted((CELLS / "failing").glob("*.yaml"))
     assert len(cells) == 19
-    for path in cells:  # jsonschema is not a dependency: pydantic validates, the keys are looked up in the schema
+    for path in cells:
         data, _ = read_yaml(path)
-        assert isinstance(adapter(CellFile).validate_python(data), CellFile)
+        assert_in_schema(schema, data, path.name, adapter(CellFile), CellFile)
         assert _keys_in_schema(schema, schema, data, path.name) > 30
+
+
+def assert_in_schema(schema: dict, data: dict, name: str, adapter, model) -> None:
+    """``data`` valid by ``schema``: by the jsonschema package where installed (it is not a
+    dependency), and by pydantic with the models the schema came from."""
+    try:
+        import jsonschema
+    except ImportError:
+        jsonschema = None
+    if jsonschema is not None:
+        jsonschema.validate(data, schema)
+    assert isinstance(adapter.validate_python(data), model), name
 
 
 @pytest.mark.parametrize("changes,message", [

@@ -8,6 +8,7 @@ import pytest
 
 from robotpolish.errors import CellError, RobotError
 from robotpolish.model.robots import (
+    LANGUAGES,
     ROBOTS_DIR,
     Controller,
     flange_reach,
@@ -321,3 +322,26 @@ def test_wrong_values_name_the_key_and_line(tmp_path):
     assert e.key == "collision.disabled_pairs[5]" and "expected a list of 2 names, got a list of 1" in str(e)
     e = _bad(tmp_path, "lower: [-185,", "lower: [185,")
     assert e.key == "controller.limits" and "every lower limit must be below its upper limit" in str(e)
+
+
+def test_schema_command_prints_the_robot_file_schema_every_definition_fits(capsys):
+    import json
+
+    from test_cell import _keys_in_schema, assert_in_schema
+
+    from robotpolish.cell.loader import read_yaml
+    from robotpolish.cell.schema import adapter
+    from robotpolish.cli import main
+    from robotpolish.model.robot_file import RobotDefinitionFile
+
+    assert main(["schema", "--robot"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["title"] == "robotpolish robot definition file" and schema["additionalProperties"] is False
+    assert schema["required"] == ["name", "urdf", "flange", "joints", "home", "limits", "controller"]
+    assert schema["properties"]["home"]["minItems"] == schema["properties"]["home"]["maxItems"] == 6
+    assert schema["properties"]["home"]["description"] == "home joint angles [deg]"
+    assert schema["$defs"]["ControllerFile"]["properties"]["language"]["enum"] == list(LANGUAGES)
+    for name in LIBRARY:
+        data, _ = read_yaml(ROBOTS_DIR / f"{name}.yaml")
+        assert_in_schema(schema, data, name, adapter(RobotDefinitionFile), RobotDefinitionFile)
+        assert _keys_in_schema(schema, schema, data, name) > 15

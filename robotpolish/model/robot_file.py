@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Literal
 
 from robotpolish.cell.models import FILE_CONFIG, Number, Positive, Rule, Text, Vector6
+from robotpolish.cell.schema import json_schema
 
 PositiveVector6 = Annotated[list[Positive], Rule(min_length=6, max_length=6)]
 JointNames = Annotated[list[Text], Rule(min_length=6, max_length=6)]
@@ -93,3 +94,8 @@ class RobotDefinitionFile:
     reach: Positive | None = None
     """the maker's reach figure [m]"""
     collision: CollisionFile | None = None
+
+
+def robot_schema() -> dict:
+    """The JSON Schema of the robot definition file (``robotpolish schema --robot``)."""
+    return json_schema(RobotDefinitionFile, "robotpolish robot definition file")
