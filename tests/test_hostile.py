@@ -315,3 +315,16 @@ def test_new_flags_misused_exit_2(tmp_path, capsys, argv, words):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert words in err and not (tmp_path / "out").exists(), err
+
+
+@pytest.mark.parametrize("changes,message", [
+    ({"tool.radius": 10 ** 400}, "tool.radius: expected a finite number of at most 1e+09, got 10^400"),
+    ({"pattern.samples_per_loop": -10 ** 400}, "pattern.samples_per_loop: must be >= 8, got -10^400"),
+    ({"carrier.passes": 10 ** 20}, "carrier.passes: expected a finite number of at most 1e+09, got 1e+20"),
+])
+def test_integers_beyond_a_float_are_one_short_line(tmp_path, changes, message):
+    import robotpolish as rp
+
+    with pytest.raises(rp.CellError) as e:
+        rp.load_cell(write_cell(tmp_path, changes))
+    assert str(e.value).endswith(message) and len(str(e.value)) < 200

@@ -108,7 +108,7 @@ def kind_of(v: Any) -> str:
     if isinstance(v, bool):
         return f"a boolean ({v})"
     if isinstance(v, (int, float)):
-        return f"a number ({v})"
+        return f"a number ({number_text(v)})"
     if isinstance(v, str):
         return f"text ({v[:40]!r}{'...' if len(v) > 40 else ''})"
     if isinstance(v, list):
@@ -118,3 +118,14 @@ def kind_of(v: Any) -> str:
     return type(v).__name__
 
 
+
+
+def number_text(v: float) -> str:
+    """A number as a message shows it: as written, or ``1e+30`` when that is long."""
+    text = str(v)
+    if len(text) <= 20:
+        return text
+    try:
+        return f"{float(v):.3g}"
+    except OverflowError:  # an integer beyond the largest float
+        return f"{'-' if v < 0 else ''}10^{len(str(abs(int(v)))) - 1}"

@@ -19,7 +19,7 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-from robotpolish.cell.loader import MAX_NUMBER, kind_of
+from robotpolish.cell.loader import MAX_NUMBER, kind_of, number_text
 from robotpolish.cell.models import CellFile
 from robotpolish.errors import CellError
 from robotpolish.runtime import heavy
@@ -148,16 +148,17 @@ def _message(err: dict) -> str:
     loc = err["loc"]
     if kind == "missing" or (v is None and kind in _EXPECTED and loc and isinstance(loc[-1], str)):
         return "missing required key"
+    if (kind == "finite_number" or ctx.get("le") == MAX_NUMBER or ctx.get("ge") == -MAX_NUMBER
+            or (kind == "float_type" and isinstance(v, int) and not isinstance(v, bool))):  # beyond a float
+        return f"expected a finite number of at most {MAX_NUMBER:.0e}, got {number_text(v)}"
     if kind in _EXPECTED or (kind == "literal_error" and not isinstance(v, str)):
         return f"expected {_EXPECTED.get(kind, 'text')}, got {kind_of(v)}"
     if kind == "literal_error":
         return f"unknown value {v!r}; expected one of {', '.join(_choices(err))}"
     if kind == "union":
         return f"expected {ctx['expected']}, got {kind_of(v)}"
-    if kind == "finite_number" or ctx.get("le") == MAX_NUMBER or ctx.get("ge") == -MAX_NUMBER:
-        return f"expected a finite number of at most {MAX_NUMBER:.0e}, got {float(v):.3g}"
     if kind in _BOUNDS:
-        return f"must be {_BOUNDS[kind]} {next(iter(ctx.values())):g}, got {v}"
+        return f"must be {_BOUNDS[kind]} {next(iter(ctx.values())):g}, got {number_text(v)}"
     if kind in ("too_short", "too_long"):
         return _length_message(kind, v, ctx)
     return str(err.get("msg", kind))
