@@ -182,3 +182,22 @@ def test_importing_the_cli_leaves_pydantic_alone():
     code = "import sys, robotpolish.cli; print('pydantic' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_the_models_and_the_values_know_the_same_names():
+    """The Literal types of the file's models and the name tuples of cell/spec.py (CLI choices,
+    compare's patterns) say the same, in the same order."""
+    import typing
+
+    from robotpolish.cell import models, spec
+
+    def types(union) -> tuple[str, ...]:
+        return tuple(typing.get_args(typing.get_type_hints(m)["type"])[0] for m in typing.get_args(union))
+
+    hints = {c: typing.get_type_hints(c) for c in (models.WorkpieceFile, models.CellFile)}
+    assert typing.get_args(models.PatternType) == spec.PATTERN_TYPES
+    assert typing.get_args(models.ExportFormat) == spec.EXPORT_FORMATS
+    assert typing.get_args(models.Units) == tuple(spec.UNITS)
+    assert types(hints[models.WorkpieceFile]["surface"]) == spec.SURFACE_TYPES
+    assert types(hints[models.CellFile]["carrier"]) == spec.CARRIER_TYPES
+    assert types(models.Obstacle) == spec.OBSTACLE_TYPES
