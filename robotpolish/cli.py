@@ -8,6 +8,7 @@ terminated (nothing written).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import signal
@@ -19,8 +20,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from robotpolish._version import __version__
+from robotpolish.cell.schema import cell_schema
 from robotpolish.cell.spec import PATTERN_TYPES
 from robotpolish.errors import RobotpolishError, Terminated
+from robotpolish.model.robot_file import robot_schema
 from robotpolish.model.robots import list_robots, robot_summary
 from robotpolish.outputs.folder import STOP_REQUESTED, check_output
 from robotpolish.outputs.write import write_toolpath
@@ -87,6 +90,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                        help="auto: Ray when installed (pip install -e '.[sweep]'), else serial; fork: one per core")
         c.add_argument("--address", metavar="ADDR", help="join this Ray cluster (default: start a local one)")
     command("robots", "list the robot library", cell=False, overrides=False, out=False)
+    sc = command("schema", "print the JSON Schema of the cell file: point an editor's YAML support at it",
+                 cell=False, overrides=False, out=False)
+    sc.add_argument("--robot", action="store_true", help="the robot definition file's instead")
     return p
 
 
@@ -233,8 +239,14 @@ def cmd_robots(args, command: str) -> int:
     return 0
 
 
+def cmd_schema(args, command: str) -> int:
+    print(json.dumps(robot_schema() if args.robot else cell_schema(), indent=2))
+    return 0
+
+
 COMMANDS = {"toolpath": cmd_toolpath, "plan": cmd_plan, "check": cmd_check, "view": cmd_view, "compare": cmd_compare,
-            "place": cmd_place, "sweep": cmd_sweep, "robots": cmd_robots}
+            "place": cmd_place, "sweep": cmd_sweep, "robots": cmd_robots,
+            "schema": cmd_schema}
 
 
 def main(argv=None) -> int:

@@ -1,4 +1,4 @@
-"""Analysis: realized wear, covering and removal (DESIGN §5). Real computation on the example cells."""
+"""Analysis: realized wear, covering and removal (docs/design.md §5). Real computation on the example cells."""
 
 from __future__ import annotations
 
@@ -293,7 +293,7 @@ def test_stripe_ratio_sees_dips_not_band_edges():
 
 
 def test_run_in_and_run_out_of_the_passes(knee_analyses):
-    """The carrier length before and after the steady range (DESIGN §2: loop k covers
+    """The carrier length before and after the steady range (docs/design.md §2: loop k covers
     [a k, a (k + 1) + 2R] in U1): run-in a ceil((2R + 2a) / a) pitch / a, run-out (a + 2R) pitch / a."""
     for _, an in knee_analyses.values():
         R, a, pitch = an.R, an.a, an.pitch

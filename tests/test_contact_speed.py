@@ -1,7 +1,7 @@
 """The contact map's row kernel against a brute-force contact accumulation (slow, obviously correct),
 and the pattern coordinates and the periodic covering CDF against direct computations.
 
-The reference below is DESIGN §5 written out sample by sample over every valid node of the grid (no
+The reference below is docs/design.md §5 written out sample by sample over every valid node of the grid (no
 stencil, no nearest node, no row intervals): the radial interference ``δ = r - ρ`` with the end
 faces' ramp over one grid step, the pressure ``k δ`` or ``F δ / ∫ δ dA``, and its time integrals —
 removal, dwell ``∫ δ / ∫δdA dt``, contact time, tool wear per tool-axis bin. On a plane (line

@@ -1,4 +1,4 @@
-"""The three elementary patterns against the analytic densities of DESIGN §2."""
+"""The three elementary patterns against the analytic densities of docs/design.md §2."""
 
 import numpy as np
 import pytest

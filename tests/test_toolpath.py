@@ -1,4 +1,4 @@
-"""Carrier smoothing, surfaces and the composed toolpath (DESIGN §2–3)."""
+"""Carrier smoothing, surfaces and the composed toolpath (docs/design.md §2–3)."""
 
 import numpy as np
 import pytest

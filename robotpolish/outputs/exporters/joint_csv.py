@@ -1,7 +1,7 @@
 """Joint CSV and ROS ``trajectory_msgs/JointTrajectory`` JSON, for any robot.
 
 Files:
-    ``joints.csv``: header ``t,<joint names...>,pass,u`` (the cell-format contract); time [s],
+    ``joints.csv``: header ``t,<joint names...>,pass,u`` (docs/cell-format.md); time [s],
     joint angles [rad] in the *model* convention (the URDF's, not the controller's), ``pass``
     -1 and ``u`` empty during link moves. No comment line: the first line is the header.
 
