@@ -170,8 +170,8 @@ def _markers(motion: Motion, verification: Verification | None) -> list[tuple[np
     for r in motion.reach.get("unreachable", []):
         p = passes[r["pass"]]
         for i in sorted({r["first"], r["last"]}):
-            # for a part in hand the waypoints are in the moving part's frame: mark the fixed tool
-            where = cm.tool_world[:3, 3] if cm.in_hand else p.positions[i]
+            # for a part in hand the waypoints are in the moving part's frame: the fixed tool is marked
+            where = cm.holding.marker_point(p.positions[i])
             out.append((where, f"unreachable pass {r['pass']} waypoint {i}: {r['reason']}"))
     if verification is not None and not verification["collision"].ok:
         first = verification["collision"].details.get("first") or {}

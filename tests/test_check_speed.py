@@ -23,7 +23,8 @@ from robotpolish.checks.motion import (
     lever_arms,
     pair_weights,
 )
-from robotpolish.model.scene import _FK_CHUNK, _cos_sin, build_cell_model
+from robotpolish.model.kinematics import _FK_CHUNK, _cos_sin
+from robotpolish.model.scene import build_cell_model
 from robotpolish.outputs.exporters._common import _HERMITE_CHUNK, _hermite5, hermite5
 from robotpolish.outputs.exporters.controller import NEAREST_VERTICES, _path_deviation, _segment_distances
 
@@ -49,7 +50,7 @@ def test_joint_frames_match_pinocchio_frames_forward_kinematics(cm):
     rows = np.r_[np.arange(0, len(Q), 61), _FK_CHUNK - 1, _FK_CHUNK, 2 * _FK_CHUNK, len(Q) - 1]
     Rs, ps = cm.joint_frames(Q)
     T = cm.tcp_poses(Q)
-    frame = cm.part_frame if cm.in_hand else cm.tcp_frame
+    frame = cm.holding.moving_frame
     F = cm.frame_poses(frame, Q)
     m, d = cm.model, cm.data
     worst = 0.0

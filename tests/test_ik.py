@@ -23,6 +23,7 @@ import pytest
 import yaml
 
 from robotpolish.cell.parse import load_cell
+from robotpolish.model.holding import ToolOnFlange
 from robotpolish.model.robots import Controller, RobotDefinition
 from robotpolish.planning import ik
 from robotpolish.planning.ik.geometry import normalize
@@ -103,6 +104,7 @@ def _private_cell_model(name: str, base_xyz=(0, 0, 0), base_rpy=(0, 0, 0)):
     return SimpleNamespace(
         urdf_text=text, model=model, data=model.createData(), tcp_frame=model.getFrameId("tcp"),
         tcp_frame_name="tcp", robot=robot, cell=None, reach=float(spec.get("reach", 1.3)),
+        holding=ToolOnFlange(model.getFrameId("tcp"), np.eye(4)),
     )
 
 

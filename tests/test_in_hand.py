@@ -120,7 +120,7 @@ def test_tcp_poses_are_the_fixed_tool_in_the_part_frame(cm):
     assert np.allclose(cm.world_tcp_poses(Q[:3]), cm.cell.tool.pose.matrix)
     j, M = cm.toolpath_frame
     assert j == cm.model.frames[cm.model.getFrameId(cm.robot.flange)].parentJoint
-    assert np.allclose(M, cm.model.frames[cm.part_frame].placement.homogeneous)
+    assert np.allclose(M, cm.model.frames[cm.holding.part_frame].placement.homogeneous)
 
 
 def test_ik_figures_are_relative(cm):

@@ -13,7 +13,8 @@ import yaml
 
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import SurfaceSpec
-from robotpolish.model.scene import _interference, _surface_triangles, build_cell_model, home_check
+from robotpolish.model.collision import _interference, _surface_triangles
+from robotpolish.model.scene import build_cell_model, home_check
 from robotpolish.model.surfaces import _grid_faces
 from robotpolish.planning.ik import solve_toolpath
 from robotpolish.planning.toolpath import build_toolpath

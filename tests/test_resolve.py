@@ -44,8 +44,8 @@ def test_part_in_hand_jacobians_are_the_fixed_tool_seen_from_the_moving_part():
     for k, q in enumerate(Q):
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        Jp = pin.getFrameJacobian(model, data, cm.part_frame, pin.LOCAL_WORLD_ALIGNED)  # at the part origin
-        Mp = data.oMf[cm.part_frame]
+        Jp = pin.getFrameJacobian(model, data, cm.holding.part_frame, pin.LOCAL_WORLD_ALIGNED)  # at the part origin
+        Mp = data.oMf[cm.holding.part_frame]
         lever = tool[:3, 3] - Mp.translation
         v = Jp[:3] + np.cross(Jp[3:].T, lever).T  # the part's point at the TCP
         want = -np.vstack([Mp.rotation.T @ v, Mp.rotation.T @ Jp[3:]])

@@ -54,7 +54,7 @@ def _pass_offsets(half_width: float, step_over: float, passes: int | None, what:
     fit = int(np.floor(2 * half_width / step_over + 1e-9)) + 1
     n = fit if passes is None else passes
     if n > fit:
-        raise CellError(f"{passes} passes at this step-over need {(passes - 1) * step_over * 1e3:.1f} mm "
+        raise CellError(f"{passes} passes at this step-over need {(n - 1) * step_over * 1e3:.1f} mm "
                         f"across the carrier, but only {2 * half_width * 1e3:.1f} mm fit ({what}); "
                         f"at most {fit} passes fit", key="carrier.passes")
     return (np.arange(n) - (n - 1) / 2) * step_over
@@ -85,6 +85,7 @@ class Surface:
 class Plane(Surface):
     def __init__(self, spec: SurfaceSpec):
         self.spec = spec
+        assert spec.size is not None  # a plane has its size (the cell parser's)
         self.Lx, self.Ly = spec.size
 
     def project(self, points):
@@ -388,7 +389,8 @@ def _read_stl(data: bytes, path: Path):
 
 
 def _read_obj(data: bytes, path: Path):
-    verts, faces = [], []
+    verts: list = []
+    faces: list = []
     for no, line in enumerate(data.decode("utf-8", errors="replace").splitlines(), 1):
         parts = line.split()
         if not parts:
@@ -402,7 +404,7 @@ def _read_obj(data: bytes, path: Path):
                 faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
         except (ValueError, IndexError):
             raise CellError(f"malformed OBJ record {parts[0]!r}", path, line=no) from None
-    F = np.array(faces, dtype=int).reshape(-1, 3)
+    F = np.array(faces, dtype=np.int64).reshape(-1, 3)
     if len(F) and (F.max() >= len(verts) or F.min() < 0):
         raise CellError("OBJ face refers to a missing vertex", path)
     return np.array(verts, dtype=float).reshape(-1, 3), F
@@ -430,6 +432,7 @@ def make_surface(spec: SurfaceSpec, length_scale: float = 1e-3) -> Surface:
     if spec.type == "sphere":
         return Sphere(spec)
     if spec.type == "mesh":
+        assert spec.file is not None  # a mesh surface has its file (the cell parser's)
         V, F = read_mesh(spec.file, length_scale)
         return Mesh(spec, V, F)
     raise CellError(f"unknown surface type {spec.type!r}", key="workpiece.surface.type")

@@ -49,10 +49,10 @@ from typing import Iterable, NamedTuple
 
 import coal
 import numpy as np
-import pinocchio as pin
 import umsgpack
 
 from robotpolish.errors import RobotpolishError
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.runtime.heavy import meshcat
 
 log = logging.getLogger(__name__)
@@ -245,16 +245,6 @@ def _sample_q(trajectory, times: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(times, t, q[:, j]) for j in range(q.shape[1])])
 
 
-def _joint_poses(model, data, Q: np.ndarray) -> np.ndarray:
-    """(k, njoints, 4, 4) world poses of every joint (index 0 = world) for each row of Q."""
-    out = np.empty((len(Q), model.njoints, 4, 4))
-    for k, q in enumerate(Q):
-        pin.forwardKinematics(model, data, q)
-        for j in range(model.njoints):
-            out[k, j] = data.oMi[j].homogeneous
-    return out
-
-
 def _quaternions(R: np.ndarray) -> np.ndarray:
     """(k, 4) quaternions (x, y, z, w) of rotations (k, 3, 3), signs kept continuous (each one's
     dot product with the one before it >= 0).
@@ -370,12 +360,11 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
     scene = Scene(markers=_markers(markers), fps_cap=float(fps), max_frames=int(max_frames))
     times = frame_times(trajectory.duration, fps=fps, max_frames=max_frames) + float(trajectory.t[0])
     Q = _sample_q(trajectory, times)
-    poses = _joint_poses(model, data, Q)
+    poses = Kinematics(model, data).joint_poses(Q)
     q_sub = np.asarray(trajectory.q)[:: max(1, len(trajectory) // 4000)]
-    in_hand = cell_model.in_hand
+    holding = cell_model.holding
     # the TCP in the world; for a part in hand, where the part's origin goes (the tool stands still)
-    moving = cell_model.frame_poses(cell_model.part_frame, q_sub) if in_hand else cell_model.tcp_poses(q_sub)
-    tcp_all = moving[:, :3, 3]
+    tcp_all = cell_model.frame_poses(holding.moving_frame, q_sub)[:, :3, 3]
 
     # geometry: world-fixed under cell/, moving under robot/<joint>/
     cmds = scene.commands
@@ -387,8 +376,9 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
     # toolpath lines, one colour per pass, and the link-move TCP trace: in the world, or for a part
     # in hand in the part's frame, riding on the flange with it
     tp_node = "/meshcat/toolpath"
-    if in_hand:
-        j, placement = cell_model.toolpath_frame
+    mount = holding.toolpath_mount()
+    if mount is not None:
+        j, placement = mount
         tp_node = f"{joint_path[j]}/toolpath"
         cmds.append(_set_transform(tp_node, placement))
     for k, p in enumerate(toolpath.passes):
@@ -416,11 +406,7 @@ def build_scene(cell_model, trajectory, toolpath, *, markers=None, fps: float = 
 
     # camera: shift the cell so that its centre is at the orbit target (the origin)
     pts = [poses[:, 1:, :3, 3].reshape(-1, 3), tcp_all]
-    if in_hand:
-        pts.append(np.asarray(cell_model.tool_world)[None, :3, 3])
-    else:
-        pts += [np.asarray(cell_model.cell.workpiece.pose.matrix)[None, :3, 3]]
-        pts += [np.asarray(p.positions) for p in toolpath.passes]
+    pts += holding.view_points(cell_model.cell, toolpath)
     pts += [m.position[None] for m in scene.markers]
     P = np.concatenate(pts)
     lo, hi = P.min(0), P.max(0)

@@ -57,9 +57,10 @@ import pinocchio as pin
 
 from robotpolish.cell.spec import rpy_matrix
 from robotpolish.errors import CellError, RobotpolishError
+from robotpolish.model.holding import holding_type
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.robots import flange_reach, kinematics_only, load_robot
 from robotpolish.model.scene import build_cell_model
-from robotpolish.model.surfaces import make_surface
 from robotpolish.outputs.figures import placement_figure
 from robotpolish.outputs.folder import check_output, output_dir
 from robotpolish.pipeline import check_pass_fits, load_cell
@@ -145,38 +146,16 @@ class _Robot:
     mount: float  # [m] flange -> TCP (tool on the flange), or the held part's extent (part in hand)
 
 
-def part_extent(cell, points=None) -> float:
-    """[m] The held part's extent on the flange (part in hand): the largest distance from the
-    flange to the part's surface points and to ``points`` ((n, 3) part frame [m], e.g. the
-    toolpath's TCP points, which stand off the surface by ``r - d0``), through ``workpiece.mount``."""
-    V, _ = make_surface(cell.workpiece.surface, cell.length_scale).triangles()
-    pts = np.asarray(V, dtype=float) if points is None else np.vstack([V, np.asarray(points, dtype=float)])
-    M = cell.workpiece.mount.matrix
-    return float(np.linalg.norm(pts @ M[:3, :3].T + M[:3, 3], axis=1).max())
-
-
 def _robot(cell, points=None) -> _Robot:
     """The robot's reach figures; ``mount``: flange -> TCP for a tool on the flange, the part's
-    extent (:func:`part_extent` of the toolpath ``points``) for a part in hand."""
+    extent (of the toolpath ``points``, part frame [m]) for a part in hand (the holding's
+    ``mount_extent``)."""
     robot = load_robot(cell.robot.model, cell.path.parent if cell.path else None)
     model = pin.buildModelFromXML(kinematics_only(robot.urdf.read_text()))
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    s = data.oMi[model.getJointId(robot.joints[1])].translation
+    s = Kinematics(model).joint_placements(pin.neutral(model))[model.getJointId(robot.joints[1])].translation
     radial, shoulder = flange_reach(robot)
-    mount = part_extent(cell, points) if cell.workpiece.in_hand else float(np.linalg.norm(cell.tool.mount.xyz))
+    mount = holding_type(cell).mount_extent(cell, points)
     return _Robot(float(np.hypot(s[0], s[1])), float(s[2]), shoulder, radial, mount)
-
-
-def _tool_extent(cell) -> tuple[float, float]:
-    """A fixed tool's bodies (abrasive, holder, spindle) seen from its TCP: (their length plus the
-    spindle's radius [m]: the horizontal reach of the stand's obstacles carried with it by
-    default, the height of the bodies' top above the TCP [m])."""
-    t = cell.tool
-    lo, hi = -t.length / 2, t.length / 2 + t.holder_length + t.spindle_length
-    radius = max(t.radius, t.holder_radius, t.spindle_radius)
-    az = float(cell.tool.pose.matrix[2, 2])  # the tool axis' vertical component
-    return hi + radius, max(lo * az, hi * az) + radius
 
 
 def _transform(xyz, rpy_deg) -> np.ndarray:
@@ -311,15 +290,12 @@ def place(cell_path, out, *, move: str = "part", region: dict | None = None, car
     out = check_output(out)
     cell_path = Path(cell_path).resolve()
     cell = load_cell(cell_path)
-    in_hand = cell.workpiece.in_hand
-    if move == "tool" and not in_hand:
-        raise RobotpolishError("move tool: the tool rides on the flange in this cell (tool.mount); move the part "
-                               "(workpiece.pose) or the robot")
+    kind = holding_type(cell)
+    moved = kind.moved(move)  # what moves, for the result and its texts (raises for a tool that cannot)
     if move == "tool":
         move = "part"
-    moved = "tool" if in_hand and move == "part" else move  # what moves, for the result and its texts
-    holder = "tool stand" if in_hand else "part"
-    pose_key = "tool.pose" if in_hand else "workpiece.pose"  # what "the part" moves
+    holder = kind.stand
+    pose_key = kind.stand_pose_key  # what "the part" moves
     base = cell_data(cell_path)
     scale = cell.length_scale  # m per unit of the file
     units = cell.units
@@ -334,17 +310,10 @@ def place(cell_path, out, *, move: str = "part", region: dict | None = None, car
     P = np.vstack([p.positions for p in tp.passes])
     if len(P) > REACH_POINTS:
         P = P[np.unique(np.linspace(0, len(P) - 1, REACH_POINTS).astype(int))]
-    rb = _robot(cell, P if in_hand else None)
-    T_part, T_base = cell.workpiece.pose.matrix, cell.robot.base.matrix
-    P_part = (np.linalg.inv(T_part) @ np.c_[P, np.ones(len(P))].T)  # 4 x n
-    if in_hand:
-        # the points the reach screen tests: the fixed TCP, in the moved pose's frame (the tool's
-        # own: its origin) and in the world; the toolpath is in the held part's frame
-        T_part = cell.tool.pose.matrix
-        P_part = np.array([[0.0], [0.0], [0.0], [1.0]])
-        P_world = T_part @ P_part
-    else:
-        P_world = np.c_[P, np.ones(len(P))].T
+    rb = _robot(cell, P)
+    T_base = cell.robot.base.matrix
+    # the points the reach screen tests (4 x n), in the moved pose's frame and in the world
+    T_part, P_part, P_world = kind.screen_points(cell, P)
 
     wp = _get_pose(base, pose_key)
     rob = base.get("robot", {}).get("base") or {}
@@ -373,11 +342,7 @@ def place(cell_path, out, *, move: str = "part", region: dict | None = None, car
     obstacles = base.get("obstacles") or []
     carried: list[int] = []
     if move == "part":
-        if in_hand:  # the stand's obstacles: under and around the fixed tool's bodies
-            extent, above = (v / scale for v in _tool_extent(cell))
-        else:
-            extent = float(np.max(np.hypot(P_part[0], P_part[1]))) / scale + cell.tool.radius / scale
-            above = 0.0
+        extent, above = kind.carried_extent(cell, P_part, scale)
         names = {str(o.get("name", "")): i for i, o in enumerate(obstacles) if isinstance(o, dict)}
         if carry is None:
             for i, o in enumerate(obstacles):

@@ -1,4 +1,4 @@
-"""5-axis to joints: differential IK with placo along the whole toolpath (DESIGN §4).
+"""5-axis to joints: differential IK with placo along the whole toolpath (docs/design.md §4).
 
 Every tool pose of a :class:`~robotpolish.planning.toolpath.Toolpath` (TCP position and unit tool axis,
 world frame, or the part frame when the robot holds the part against a fixed tool) becomes a

@@ -1,4 +1,4 @@
-"""The placo problem of one cell: :class:`IKOptions` and :class:`CellIK` (DESIGN §4).
+"""The placo problem of one cell: :class:`IKOptions` and :class:`CellIK` (docs/design.md §4).
 
 Per waypoint, placo solves a QP with
 
@@ -12,16 +12,16 @@ Per waypoint, placo solves a QP with
 :class:`CellIK` also holds the cell's fixed-base Pinocchio model, on which the accuracy of every
 waypoint is checked and the Jacobian figures and branch signs are computed.
 
-Part in hand (``cell_model.in_hand``: the robot holds the part against a tool fixed in the
-cell): the toolpath is in the part frame, and the same three tasks are relative ones on the
-``part`` frame (on the flange) and the fixed ``tcp`` frame: a relative position task (the tool
-centre point in the part frame at the target), an axis-align task of the target axis, given in
-the part frame, onto the fixed tool's z axis, and the soft one of the reference direction (part
-frame) onto the tool's x axis. Every figure (poses, Jacobian, arm points) is then expressed in the
-part frame, the tool's pose relative to the part, so the start search, the pass loop and the
-checks read the same relative motion; the free rotation is the part's about the tool axis.
+The tasks and the figures are the cell's holding's (:mod:`robotpolish.model.holding`). For a part
+in hand (the robot holds the part against a tool fixed in the cell) the toolpath is in the part
+frame, and the same three tasks are relative ones on the ``part`` frame (on the flange) and the
+fixed ``tcp`` frame; every figure (poses, Jacobian, arm points) is then expressed in the part
+frame, the tool's pose relative to the part, so the start search, the pass loop and the checks
+read the same relative motion; the free rotation is the part's about the tool axis. The
+kinematics are :class:`~robotpolish.model.kinematics.Kinematics` on the cell's model with a data
+of the IK's own.
 
-placo facts used here (``shared/NOTES.md``): its ``RobotWrapper`` always adds a floating base
+placo facts used here: its ``RobotWrapper`` always adds a floating base
 (masked; arm joints are ``q[7:]``); ``solve(True)`` applies the step but does not update the
 kinematics, so ``update_kinematics()`` follows every solve.
 """
@@ -34,9 +34,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import pinocchio as pin
 
 from robotpolish.errors import RobotpolishError
+from robotpolish.model.holding import Figures
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.robots import kinematics_only
 from robotpolish.planning.ik.geometry import normalize, project_normal
 from robotpolish.runtime import heavy
@@ -142,7 +143,8 @@ class CellIK:
 
     Args:
         cell_model: a :class:`robotpolish.model.scene.CellModel` (or anything with its attributes:
-            ``urdf_text``, ``model`` (fixed-base, nq = 6), ``tcp_frame_name``, ``robot``).
+            ``urdf_text``, ``model`` (fixed-base, nq = 6), ``tcp_frame_name``, ``robot``,
+            ``holding``).
         options: :class:`IKOptions`.
     """
 
@@ -157,8 +159,7 @@ class CellIK:
         self.velocity = np.asarray(robot_def.velocity, dtype=float)
         self.home = np.clip(np.asarray(robot_def.home, dtype=float), self.lower, self.upper)
         self.tcp_name = getattr(cell_model, "tcp_frame_name", "tcp")
-        self.in_hand = bool(getattr(cell_model, "in_hand", False))
-        self.part_name = "part"
+        self.holding = holding = cell_model.holding
 
         # placo robot, kinematics only
         self.robot = robot = placo.RobotWrapper(
@@ -168,10 +169,9 @@ class CellIK:
             self.qidx = np.array([robot.get_joint_offset(j) for j in self.joint_names])
         except Exception as exc:  # placo raises a plain RuntimeError on unknown names
             raise IKError(f"joints {self.joint_names} not all in the cell URDF: {exc}") from exc
-        if self.tcp_name not in robot.frame_names():
-            raise IKError(f"the cell URDF has no frame {self.tcp_name!r}")
-        if self.in_hand and self.part_name not in robot.frame_names():
-            raise IKError(f"the cell URDF of a part in hand has no frame {self.part_name!r}")
+        missing = [f for f in holding.frame_names if f not in robot.frame_names()]
+        if missing:
+            raise IKError(f"the cell URDF has no frame {missing[0]!r}")
         self._contiguous = bool(np.all(self.qidx == np.arange(7, 7 + len(self.qidx))))
         self.vidx = np.array([robot.get_joint_v_offset(j) for j in self.joint_names])
         for j, lo, hi, v in zip(self.joint_names, self.lower, self.upper, self.velocity):
@@ -184,27 +184,10 @@ class CellIK:
         solver.enable_joint_limits(True)
         solver.enable_velocity_limits(False)
         solver.dt = 0.0
-        if self.in_hand:
-            # the fixed tool in the world (its frame hangs from the masked floating base at identity)
-            self.T_tool = np.asarray(cell_model.tool_world, dtype=float)
-            self.pos_task = solver.add_relative_position_task(self.part_name, self.tcp_name, np.zeros(3))
-            self.axis_task = solver.add_axisalign_task(
-                self.part_name, np.array([0.0, 0.0, 1.0]), self.T_tool[:3, 2].copy()
-            )
-            self.roll_task = solver.add_axisalign_task(
-                self.part_name, np.array([1.0, 0.0, 0.0]), self.T_tool[:3, 0].copy()
-            )
-            # the per-waypoint targets: the relative position, the axis and the reference in the part frame
-            self._p_attr, self._a_attr = "target", "axis_frame"
-        else:
-            self.pos_task = solver.add_position_task(self.tcp_name, np.zeros(3))
-            self.axis_task = solver.add_axisalign_task(
-                self.tcp_name, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0])
-            )
-            self.roll_task = solver.add_axisalign_task(
-                self.tcp_name, np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
-            )
-            self._p_attr, self._a_attr = "target_world", "targetAxis_world"
+        tasks = holding.placo_tasks(solver)
+        self.pos_task, self.axis_task, self.roll_task = tasks.position, tasks.axis, tasks.roll
+        # the per-waypoint targets go to these attributes (the toolpath frame's)
+        self._p_attr, self._a_attr = tasks.position_attr, tasks.axis_attr
         self.pos_task.configure("tcp_position", "hard", 1.0)
         self.axis_task.configure("tool_axis", "hard", 1.0)
         self.roll_task.configure("spindle_roll", "soft", options.roll_weight)
@@ -216,9 +199,8 @@ class CellIK:
 
         # Pinocchio check model (fixed base), own data
         self.pmodel = cell_model.model
-        self.pdata = self.pmodel.createData()
-        self.tcp_id = self.pmodel.getFrameId(self.tcp_name)
-        self.part_id = self.pmodel.getFrameId(self.part_name) if self.in_hand else -1
+        self.kin = Kinematics(self.pmodel)
+        self.pdata = self.kin.data
         names = [self.pmodel.names[i] for i in range(1, self.pmodel.njoints)]
         if tuple(names[:6]) != self.joint_names:
             raise IKError(f"Pinocchio model joints {names} differ from robot joints {self.joint_names}")
@@ -314,42 +296,20 @@ class CellIK:
     def _current_tcp(self) -> np.ndarray:
         """(4, 4) the solver's current TCP pose in the toolpath frame (the fixed tool in the part
         frame for a part in hand)."""
-        T = self.robot.get_T_world_frame(self.tcp_name)
-        if self.in_hand:
-            return np.linalg.solve(self.robot.get_T_world_frame(self.part_name), T)
-        return T
-
-    def _fk(self, q: np.ndarray) -> np.ndarray:
-        """(4, 4) TCP pose in the toolpath frame by Pinocchio on the check model (``pdata`` updated)."""
-        m, d = self.pmodel, self.pdata
-        pin.forwardKinematics(m, d, q)
-        if self.in_hand:
-            P = pin.updateFramePlacement(m, d, self.part_id).homogeneous
-            return np.linalg.solve(P, self.T_tool)
-        return pin.updateFramePlacement(m, d, self.tcp_id).homogeneous
+        return self.holding.placo_tcp(self.robot)
 
     # ---------------------------------------------------------------- Pinocchio figures
     def tcp_poses(self, Q: np.ndarray):
-        """FK of configurations (n, 6) [rad] -> TCP positions (n, 3) [m], rotations (n, 3, 3).
+        """FK of configurations (n, 6) [rad] -> TCP positions (n, 3) [m], rotations (n, 3, 3) in the
+        toolpath frame.
 
-        One Pinocchio ``forwardKinematics`` + ``updateFramePlacement`` per row, on the cell's
-        fixed-base model (not the solver's): this is the accuracy check of the IK.
+        Pinocchio row by row on the cell's fixed-base model (not the solver's), own data: this is
+        the accuracy check of the IK.
         """
-        n = len(Q)
-        H = np.empty((n, 4, 4))
-        if self.in_hand:
-            for i in range(n):
-                H[i] = self._fk(Q[i])
-            return H[:, :3, 3], H[:, :3, :3]
-        m, d, f = self.pmodel, self.pdata, self.tcp_id
-        fk, upd = pin.forwardKinematics, pin.updateFramePlacement
-        for i in range(n):
-            fk(m, d, Q[i])
-            H[i] = upd(m, d, f).homogeneous
-        return H[:, :3, 3], H[:, :3, :3]
+        return self.holding.tcp_rows(self.kin, Q)
 
-    def figures(self, Q: np.ndarray):
-        """FK, Jacobians and arm-plane points for configurations (n, 6).
+    def figures(self, Q: np.ndarray) -> Figures:
+        """FK, Jacobians and arm-plane points for configurations (n, 6), by Pinocchio row by row.
 
         Returns:
             P (n, 3) [m], R (n, 3, 3), J (n, 6, 6) tcp Jacobian LOCAL_WORLD_ALIGNED,
@@ -357,53 +317,7 @@ class CellIK:
             Part in hand: all in the moving part frame (the fixed tool's pose in it, the
             Jacobian of that relative pose, the joints' positions in it).
         """
-        if self.in_hand:
-            return self._figures_in_hand(Q)
-        n = len(Q)
-        H = np.empty((n, 4, 4))
-        J = np.empty((n, 6, self.pmodel.nv))
-        S = np.empty((n, 3, 3))
-        m, d, f = self.pmodel, self.pdata, self.tcp_id
-        ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        j1, j2, j3 = self._arm_points
-        oMi = d.oMi
-        for i in range(n):
-            J[i] = pin.computeFrameJacobian(m, d, Q[i], f, ref)
-            H[i] = pin.updateFramePlacement(m, d, f).homogeneous
-            S[i, 0] = oMi[j1].translation
-            S[i, 1] = oMi[j2].translation
-            S[i, 2] = oMi[j3].translation
-        return H[:, :3, 3], H[:, :3, :3], J[:, :, :6], S
-
-    def _figures_in_hand(self, Q: np.ndarray):
-        """:meth:`figures` of a part in hand, in the part frame: the fixed tool's pose relative to
-        the part, the Jacobian of that relative pose (``-[R^T (Jv - [r]x Jw); R^T Jw]`` from the part
-        frame's LOCAL_WORLD_ALIGNED Jacobian ``[Jv; Jw]``, ``r`` the tool point from the part origin,
-        ``R`` the part's rotation) and the arm points in the part frame."""
-        n = len(Q)
-        P = np.empty((n, 3))
-        Rr = np.empty((n, 3, 3))
-        J = np.empty((n, 6, self.pmodel.nv))
-        S = np.empty((n, 3, 3))
-        m, d, f = self.pmodel, self.pdata, self.part_id
-        ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        j1, j2, j3 = self._arm_points
-        oMi = d.oMi
-        pt, Rt = self.T_tool[:3, 3], self.T_tool[:3, :3]
-        for i in range(n):
-            Jp = pin.computeFrameJacobian(m, d, Q[i], f, ref)
-            M = pin.updateFramePlacement(m, d, f)
-            R, p = M.rotation, M.translation
-            r = pt - p
-            Jv = Jp[:3] - np.cross(r[:, None], Jp[3:], axis=0)  # velocity of the part's point at the tool
-            J[i, :3] = -R.T @ Jv
-            J[i, 3:] = -R.T @ Jp[3:]
-            P[i] = R.T @ r
-            Rr[i] = R.T @ Rt
-            S[i, 0] = R.T @ (oMi[j1].translation - p)
-            S[i, 1] = R.T @ (oMi[j2].translation - p)
-            S[i, 2] = R.T @ (oMi[j3].translation - p)
-        return P, Rr, J[:, :, :6], S
+        return self.holding.figures(self.kin, Q, self._arm_points)
 
     # ---------------------------------------------------------------- single pose
     def _tcp_error(self, position: np.ndarray, axis: np.ndarray) -> tuple[float, float]:
@@ -520,12 +434,11 @@ class CellIK:
         x axis. Elbow up/down: the elbow lies above / below the shoulder-wrist line along the
         base's z axis. Wrist flipped: ``sin(q5) < 0``.
         """
-        m, d = self.pmodel, self.pdata
-        pin.forwardKinematics(m, d, q)
+        oMi = self.kin.joint_placements(q)
         j1, j2, j3 = self._arm_points
-        M1 = d.oMi[1]
+        M1 = oMi[1]
         up = self._base_z
-        s, e, w = d.oMi[j1].translation, d.oMi[j2].translation, d.oMi[j3].translation
+        s, e, w = oMi[j1].translation, oMi[j2].translation, oMi[j3].translation
         front = float((w - M1.translation) @ M1.rotation[:, 0]) >= 0
         dsw = (w - s) / np.linalg.norm(w - s)
         off = (e - s) - ((e - s) @ dsw) * dsw
@@ -541,16 +454,9 @@ class CellIK:
         Sampled (4000 configurations within the limits, fixed seed); computed once. Part in
         hand: ``(0, inf)`` (the tool is fixed: no waypoint is called beyond the arm's reach).
         """
-        if self._reach is None and self.in_hand:
-            self._reach = (0.0, math.inf)
         if self._reach is None:
             Q = self._random_configurations(4000, seed=0)
-            m, d, f = self.pmodel, self.pdata, self.tcp_id
-            dist = np.empty(len(Q))
-            for i, q in enumerate(Q):
-                pin.framesForwardKinematics(m, d, q)
-                dist[i] = np.linalg.norm(d.oMf[f].translation - d.oMi[self._arm_points[0]].translation)
-            self._reach = (float(dist.min()), float(dist.max()))
+            self._reach = self.holding.reach_distances(self.kin, Q, self._arm_points[0])
         return self._reach
 
     def task_manipulability(self, J: np.ndarray, axes: np.ndarray) -> np.ndarray:
@@ -607,7 +513,6 @@ class CellIK:
         pa, aa = self._p_attr, self._a_attr
         solve, update = self.solver.solve, self.robot.update_kinematics
         chunk = max(256, n // 50)
-        report = progress is not None
         k = 1
         for i in range(n):
             setattr(pt, pa, positions[i])
@@ -624,7 +529,7 @@ class CellIK:
                     fb[i] = max(fb[i], self._solve_once())
                     DQ[k, vidx] = self.get_q() - before
                 k += 1
-            if report and (i % chunk == chunk - 1):
+            if progress is not None and (i % chunk == chunk - 1):
                 progress(progress_offset + i + 1, progress_total)
         Q = np.cumsum(DQ[:, vidx], axis=0)[solves::solves]
         self._set_mode(hard=True, velocity_limits=False)

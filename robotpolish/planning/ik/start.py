@@ -175,6 +175,16 @@ def _roll_and_label(ik: CellIK, q, x_ref, xr0, a0) -> tuple[float, str]:
     return roll, ik.branch_label(q, math.degrees(roll) % 360.0)
 
 
+def _distinct(C: np.ndarray) -> np.ndarray:
+    """The rows of ``C`` (n, 6) [rad] without duplicates (a configuration reached from several
+    seeds: within 1e-3 rad of an earlier row), in order."""
+    keep: list[int] = []
+    for i, q in enumerate(C):
+        if all(np.max(np.abs(q - C[k])) > 1e-3 for k in keep):
+            keep.append(i)
+    return C[keep]
+
+
 def choose_start_and_hint(
     ik: CellIK, pass_, q_previous, *, dt, samples_per_loop, hint=None, rank: int = 0
 ) -> tuple[np.ndarray, np.ndarray, str, StartHint | None, tuple]:
@@ -223,13 +233,7 @@ def choose_start_and_hint(
         log.warning("pass %d: no start candidate reaches the first pose; starting from the previous configuration",
                     pass_.index)
         return q_previous, xr0, "no branch reaches the first pose", None, tuple(table)
-    C = np.array(cands)
-    # drop duplicates (same configuration reached from several seeds)
-    keep = []
-    for i, q in enumerate(C):
-        if all(np.max(np.abs(q - C[k])) > 1e-3 for k in keep):
-            keep.append(i)
-    C = C[keep]
+    C = _distinct(np.array(cands))
     margin = np.minimum(C - ik.lower, ik.upper - C).min(axis=1)
     _, R, J, _ = ik.figures(C)
     man = ik.task_manipulability(J, np.broadcast_to(a0, (len(C), 3)))

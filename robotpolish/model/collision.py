@@ -1,0 +1,441 @@
+"""The cell's collision world: the bodies' shapes (:func:`workpiece_shape`, :func:`obstacle_shape`,
+convex hulls), the pairs checked between them (:func:`collision_pairs`) and the queries on them
+(:class:`CollisionQueries`, the collision half of :class:`~robotpolish.model.scene.CellModel`).
+
+Pair kinds: ``process`` (abrasive <-> workpiece: allowed contact), ``environment`` (moving bodies
+<-> obstacles and the fixed bodies besides them, the process pair excepted), ``self`` (robot links
+<-> each other and <-> the bodies on the flange, minus adjacent and disabled pairs). Which bodies
+ride on the flange is the holding's (:meth:`~robotpolish.model.holding.Holding.on_flange`).
+
+Every query that decides a verdict resets coal's GJK warm starts first (:func:`reset_gjk_guesses`);
+the planning queries (:meth:`CollisionQueries.clearance`, ``collides``, ``abrasive_distance``) keep
+them and use data of their own.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+from typing import Iterator
+
+import coal
+import numpy as np
+import pinocchio as pin
+from scipy.spatial import ConvexHull, QhullError
+
+from robotpolish.cell.spec import Cell, ObstacleSpec, SurfaceSpec
+from robotpolish.model.surfaces import make_surface, read_mesh
+
+PLANE_THICKNESS = 0.01  # [m] slab below a plane surface (the part's body, for collision)
+PAIR_KINDS = ("process", "environment", "self")
+
+COLOURS = {
+    "tool:abrasive": (0.55, 0.35, 0.2, 1.0),
+    "tool:holder": (0.7, 0.7, 0.72, 1.0),
+    "tool:spindle": (0.2, 0.25, 0.35, 1.0),
+    "tool:bracket": (0.45, 0.45, 0.5, 1.0),
+    "workpiece": (0.35, 0.6, 0.85, 1.0),
+    "workpiece:fixture": (0.45, 0.45, 0.5, 1.0),
+    "obstacle": (0.6, 0.6, 0.6, 0.6),
+}
+
+
+@dataclass(frozen=True)
+class Bodies:
+    """The collision bodies of a cell by role (geometry ids in the collision model).
+
+    Attributes:
+        n_robot: the robot's link bodies are ids ``0 .. n_robot - 1``.
+        joint_of: parent joint per body; parents: parent joint per joint.
+        names: name per body; disabled: the robot file's disabled pairs (frozensets of names).
+        abrasive, workpiece: the process pair's bodies.
+        box: the bracket or fixture box on the flange (-1: none), joined to the flange's parent
+            link as well.
+        carried: the bodies on the flange besides the robot's links (their first is on the
+            flange's joint).
+        fixed: the fixed bodies besides the obstacles.
+        obstacles: the obstacles.
+    """
+
+    n_robot: int
+    joint_of: list
+    parents: list
+    names: list
+    disabled: frozenset
+    abrasive: int
+    workpiece: int
+    box: int
+    carried: list
+    fixed: list
+    obstacles: list
+
+    def adjacent(self, i: int, k: int) -> bool:
+        """Bodies ``i`` and ``k`` hang from the same joint or from a joint and its parent."""
+        a, b = self.joint_of[i], self.joint_of[k]
+        return a == b or self.parents[a] == b or self.parents[b] == a
+
+
+def collision_pairs(b: Bodies) -> Iterator[tuple[int, int, str]]:
+    """The checked pairs ``(i, k, kind)`` in the collision model's order: the process pair; every
+    moving body (robot links off the world, then the carried bodies) against the obstacles and the
+    other fixed bodies; robot links against each other (not adjacent, not disabled); robot links
+    against the carried bodies, except the flange's own link (and its parent's for the box)."""
+    yield b.abrasive, b.workpiece, "process"
+    process = {(b.abrasive, b.workpiece), (b.workpiece, b.abrasive)}
+    movers = [i for i in range(b.n_robot) if b.joint_of[i] != 0]
+    for i in movers + b.carried:
+        for o in b.obstacles + b.fixed:
+            if (i, o) not in process:
+                yield i, o, "environment"
+    for i in range(b.n_robot):
+        for k in range(i + 1, b.n_robot):
+            if not (b.adjacent(i, k) or frozenset((b.names[i], b.names[k])) in b.disabled):
+                yield i, k, "self"
+    flange = b.joint_of[b.carried[0]]
+    for t in b.carried:
+        for i in range(b.n_robot):
+            if b.joint_of[i] == flange or (t == b.box and b.joint_of[i] == b.parents[flange]):
+                continue
+            yield i, t, "self"
+
+
+class CollisionQueries:
+    """The collision queries of a :class:`~robotpolish.model.scene.CellModel` (its collision half;
+    the attributes below are the cell model's fields)."""
+
+    cell: Cell
+    model: pin.Model
+    data: pin.Data
+    collision_model: pin.GeometryModel
+    collision_data: pin.GeometryData
+    pairs: list
+    pair_kinds: list
+    pair_names: list
+    _distance_data: pin.GeometryData
+    _process_pairs: np.ndarray
+    _checked_pairs: list
+    abrasive_geometry: int
+    workpiece_geometry: int
+    _collision_results: list
+    _distance_results: list
+    workpiece_hull: object
+
+    def tcp_pose(self, q) -> np.ndarray:
+        """(4, 4) TCP pose in the toolpath frame (the cell model's)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ collisions
+
+    def collisions(self, q) -> list[int]:
+        """Indices of the pairs in collision at ``q`` (6,) [rad], process pairs excluded."""
+        m, d, gm, gd = self.model, self.data, self.collision_model, self.collision_data
+        q = np.asarray(q, dtype=float)
+        reset_gjk_guesses(gd.collisionRequests)
+        if not pin.computeCollisions(m, d, gm, gd, q, True):  # fast path: nothing collides
+            return []
+        pin.computeCollisions(m, d, gm, gd, q, False)
+        res = self._collision_results
+        return [i for i in self._checked_pairs if res[i].isCollision()]
+
+    def in_collision(self, q) -> bool:
+        """True when any non-process pair collides at ``q`` (stops at the first hit)."""
+        reset_gjk_guesses(self.collision_data.collisionRequests)
+        return bool(pin.computeCollisions(self.model, self.data, self.collision_model, self.collision_data,
+                                          np.asarray(q, dtype=float), True))
+
+    def first_collision(self, Q) -> tuple[int, list[int]] | None:
+        """First row of ``Q`` (n, 6) [rad] in collision and its pair indices, or None if none is."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        m, d, gm, gd = self.model, self.data, self.collision_model, self.collision_data
+        for k in range(len(Q)):
+            reset_gjk_guesses(gd.collisionRequests)
+            if pin.computeCollisions(m, d, gm, gd, Q[k], True):
+                return k, self.collisions(Q[k])
+        return None
+
+    def distances(self, q) -> np.ndarray:
+        """(n_pairs,) minimum distance per pair [m] at ``q``; <= 0 when penetrating (as coal reports).
+
+        Every pair is computed, process pairs included (their value is the abrasive's distance to
+        the workpiece; see :meth:`process_interference` for the interference depth).
+        """
+        reset_gjk_guesses(self._distance_data.distanceRequests)
+        pin.computeDistances(self.model, self.data, self.collision_model, self._distance_data,
+                             np.asarray(q, dtype=float))
+        return np.fromiter((r.min_distance for r in self._distance_results), float, len(self.pairs))
+
+    def min_distance(self, q, kinds=("environment", "self")) -> tuple[float, int]:
+        """(smallest distance [m], pair index) over the pairs of the given kinds at ``q``."""
+        d = self.distances(q)
+        mask = np.isin(self.pair_kinds, kinds)
+        if not mask.any():
+            return float("inf"), -1
+        i = int(np.flatnonzero(mask)[np.argmin(d[mask])])
+        return float(d[i]), i
+
+    def describe_pair(self, i: int) -> str:
+        a, b = self.pair_names[i]
+        return f"{a} <-> {b} ({self.pair_kinds[i]})"
+
+    # ------------------------------------------------------------------ process
+
+    def process_interference(self, q) -> float:
+        """Depth [m] of the abrasive cylinder in the workpiece surface at ``q`` (0 when apart).
+
+        Plane, cylinder and sphere surfaces: exact for the flank contact of a cylinder (depth
+        measured along the surface normal at the contact). Mesh surfaces: the largest
+        penetration depth of coal's contacts between the abrasive and the mesh triangles.
+        """
+        T = self.tcp_pose(q)
+        W = self.cell.workpiece.pose.matrix
+        Wi = np.linalg.inv(W)
+        c = Wi[:3, :3] @ T[:3, 3] + Wi[:3, 3]
+        a = Wi[:3, :3] @ T[:3, 2]
+        tool = self.cell.tool
+        return _interference(self.cell.workpiece.surface, c, a, tool.radius, tool.length / 2, self)
+
+    def hull_distance(self, geometry: int, gdata: pin.GeometryData, workpiece=None) -> float:
+        """Distance [m] from geometry ``geometry`` to the convex hull of a mesh workpiece: a lower
+        bound of its distance to the mesh (the hull contains the mesh; equal on convex parts),
+        ~20x cheaper. Placements from ``gdata`` (``pin.updateGeometryPlacements`` first);
+        ``workpiece``: the workpiece's placement in them, :meth:`hull_placement` (read from
+        ``gdata`` when not given)."""
+        go = self.collision_model.geometryObjects[geometry]
+        req, res = _HULL_QUERY
+        res.clear()
+        oMg = gdata.oMg
+        if workpiece is None:
+            workpiece = _to_coal(oMg[self.workpiece_geometry])
+        return float(coal.distance(self.workpiece_hull, workpiece, go.geometry, _to_coal(oMg[geometry]), req, res))
+
+    def hull_placement(self, gdata: pin.GeometryData):
+        """The workpiece's placement in ``gdata`` as :meth:`hull_distance` takes it (a coal transform)."""
+        return _to_coal(gdata.oMg[self.workpiece_geometry])
+
+    def _mesh_interference(self) -> float:
+        gm, gd = self.collision_model, self.collision_data
+        ga, gw = gm.geometryObjects[self.abrasive_geometry], gm.geometryObjects[self.workpiece_geometry]
+        req = coal.CollisionRequest()
+        req.enable_contact = True
+        req.num_max_contacts = 64
+        res = coal.CollisionResult()
+        coal.collide(ga.geometry, _to_coal(gd.oMg[self.abrasive_geometry]), gw.geometry,
+                     _to_coal(gd.oMg[self.workpiece_geometry]), req, res)
+        if not res.isCollision():
+            return 0.0
+        return float(max(abs(c.penetration_depth) for c in res.getContacts()))
+
+    # ------------------------------------------------------------------ clearance (planning)
+
+    def clearance(self, Q, kinds=("environment", "self")) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest distance over the pairs of the given kinds per configuration row, for planning.
+
+        Args:
+            Q: (n, 6) joint rows [rad].
+            kinds: pair kinds counted (process pairs are never counted).
+
+        Returns:
+            clearance (n,) [m] (<= 0: a pair penetrates), pair (n,) index of the pair that binds
+            (-1 where none is counted). Coal distances on a copy of the collision model in which a
+            mesh workpiece is replaced by its convex hull (a lower bound of the mesh's distance,
+            ~3x cheaper here), so the figure is never above the true clearance. GJK warm starts
+            are not reset (not a verdict: the checks decide).
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        gm, gd = _clearance_data(self, tuple(kinds))
+        m, d = self.model, self.data
+        out = np.full(len(Q), np.inf)
+        which = np.full(len(Q), -1, dtype=int)
+        results = gd.distanceResults
+        n_pairs = len(self.pairs)
+        for k in range(len(Q)):
+            i = pin.computeDistances(m, d, gm, gd, Q[k])
+            if i < n_pairs:
+                out[k], which[k] = results[i].min_distance, i
+        return out, which
+
+    def abrasive_distance(self, Q) -> np.ndarray:
+        """(n,) distance [m] of the abrasive to the workpiece per joint row ``Q`` (n, 6) [rad]
+        (<= 0 in contact); a mesh workpiece by its convex hull (a lower bound). For planning: where
+        it is > 0 the abrasive cannot plunge, elsewhere :meth:`process_interference` says how deep."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = np.full(len(Q), np.inf)
+        if not len(self._process_pairs):
+            return out
+        p = int(self._process_pairs[0])
+        gm, gd = _clearance_data(self, ("environment", "self"))
+        m, d = self.model, self.data
+        for k in range(len(Q)):
+            pin.updateGeometryPlacements(m, d, gm, gd, Q[k])
+            out[k] = pin.computeDistance(gm, gd, p).min_distance
+        return out
+
+    def collides(self, Q) -> np.ndarray:
+        """(n,) whether any environment or self pair collides at each joint row ``Q`` (n, 6) [rad]
+        (coal, the real workpiece; process pairs excluded), for planning: a GeometryData of its
+        own, GJK warm starts not reset (not a verdict: the checks decide). ~8 us a row on hulls."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        per = _CLEARANCE_DATA.setdefault(self, {})
+        if "collides" not in per:
+            gd = pin.GeometryData(self.collision_model)
+            for i in self._process_pairs:
+                gd.deactivateCollisionPair(int(i))
+            per["collides"] = gd
+        gd = per["collides"]
+        m, d, gm = self.model, self.data, self.collision_model
+        return np.fromiter((pin.computeCollisions(m, d, gm, gd, q, True) for q in Q), bool, len(Q))
+
+
+_CLEARANCE_DATA: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _clearance_data(cm: CollisionQueries, kinds: tuple) -> tuple[pin.GeometryModel, pin.GeometryData]:
+    """The collision model and data of :meth:`CollisionQueries.clearance` (built once per cell model and
+    kinds): a copy of ``cm.collision_model`` with a mesh workpiece replaced by its convex hull, and
+    its data with only the pairs of ``kinds`` active (never the process pairs)."""
+    per = _CLEARANCE_DATA.setdefault(cm, {})
+    if kinds not in per:
+        gm = cm.collision_model
+        if cm.workpiece_hull is not None:
+            gm = gm.copy()
+            gm.geometryObjects[cm.workpiece_geometry].geometry = cm.workpiece_hull
+        gd = pin.GeometryData(gm)  # after the replacement: its distance functors follow the shapes
+        for i in range(len(cm.pairs)):
+            if cm.pair_kinds[i] not in kinds or cm.pair_kinds[i] == "process":
+                gd.deactivateCollisionPair(i)
+        per[kinds] = (gm, gd)
+    return per[kinds]
+
+
+#: the request (never changed by a query) and result (cleared before each) of :meth:`CollisionQueries.hull_distance`
+_HULL_QUERY = (coal.DistanceRequest(), coal.DistanceResult())
+
+_GJK_GUESS = np.array([1.0, 0.0, 0.0])
+_GJK_HINT = np.zeros(2, dtype=np.int32)
+
+
+def reset_gjk_guesses(requests, pairs=None) -> None:
+    """Reset the GJK warm start that coal keeps in each collision/distance request.
+
+    A GeometryData that has answered many queries keeps the last GJK direction in its requests
+    even with ``gjk_initial_guess = DefaultGuess``; a near-zero cached direction was seen to make a
+    cylinder-box query miss a 15 mm penetration that a fresh GeometryData found. Every query that
+    decides a verdict resets the guess of its pairs first (about 1 us a pair).
+    """
+    for i in (range(len(requests)) if pairs is None else pairs):
+        r = requests[i]
+        r.cached_gjk_guess = _GJK_GUESS
+        r.cached_support_func_guess = _GJK_HINT
+
+
+def _to_coal(M: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(M.rotation, M.translation)
+
+
+# --------------------------------------------------------------------------- batched kinematics
+def _interference(s: SurfaceSpec, c, a, r, h, cm: CollisionQueries) -> float:
+    """Depth of a cylinder (centre c, unit axis a, radius r, half-length h; part frame) in a surface."""
+    if s.type == "plane":
+        assert s.size is not None  # a plane has its size (the cell parser's)
+        az = a[2]
+        perp = np.array([0.0, 0.0, 1.0]) - az * a
+        n = np.linalg.norm(perp)
+        p = c - h * np.sign(az) * a - (r * perp / n if n > 1e-12 else 0.0)
+        slack = h * np.hypot(a[0], a[1])
+        if abs(p[0]) > s.size[0] / 2 + slack or abs(p[1]) > s.size[1] / 2 + slack:
+            return 0.0
+        return float(max(0.0, -p[2]))
+    if s.type == "cylinder":
+        ayz, cyz = a[1:], c[1:]
+        den = ayz @ ayz
+        t = 0.0 if den < 1e-12 else float(np.clip(-(cyz @ ayz) / den, -h, h))
+        p = c + t * a
+        d = np.hypot(p[1], p[2])
+        depth = s.radius + r - d
+        if depth <= 0:
+            return 0.0
+        phi = np.arctan2(p[1], p[2])
+        if s.angle < 2 * np.pi - 1e-9 and abs(phi) > s.angle / 2 + r / s.radius:
+            return 0.0
+        if abs(p[0]) > s.length / 2 + h * abs(a[0]) + r:
+            return 0.0
+        return float(depth)
+    if s.type == "sphere":
+        t = float(np.clip(-(c @ a), -h, h))
+        p = c + t * a
+        d = np.linalg.norm(p)
+        depth = s.radius + r - d
+        if depth <= 0 or np.arccos(np.clip(p[2] / max(d, 1e-12), -1, 1)) > s.angle + r / s.radius:
+            return 0.0
+        return float(depth)
+    # mesh: coal contacts (placements already updated by tcp_pose? no: update geometry placements)
+    pin.updateGeometryPlacements(cm.model, cm.data, cm.collision_model, cm.collision_data)
+    return cm._mesh_interference()
+
+
+# --------------------------------------------------------------------------- surfaces
+
+
+def _surface_triangles(spec: SurfaceSpec, length_scale: float = 1e-3):
+    """Triangle mesh of a workpiece surface in the part frame: (vertices (n, 3) [m], faces (m, 3))."""
+    return make_surface(spec, length_scale).triangles()
+
+
+def _bvh(V: np.ndarray, F: np.ndarray) -> coal.BVHModelOBBRSS:
+    b = coal.BVHModelOBBRSS()
+    b.beginModel(len(F), len(V))
+    b.addVertices(np.ascontiguousarray(V, dtype=float))
+    b.addTriangles(np.ascontiguousarray(F, dtype=np.int64))
+    b.endModel()
+    return b
+
+
+def convex_hull(bvh) -> coal.Convex | None:
+    """The convex hull of a mesh as a coal convex, or None when the mesh is flat (qhull through
+    scipy: a degenerate input raises there, where coal's own hull would crash)."""
+    V = np.asarray(bvh.vertices(), dtype=float)
+    try:
+        h = ConvexHull(V)
+    except (QhullError, ValueError):
+        return None
+    keep = np.unique(h.simplices)
+    index = np.full(len(V), -1)
+    index[keep] = np.arange(len(keep))
+    tris = coal.StdVec_Triangle()
+    for a, b, c in index[h.simplices]:
+        tris.append(coal.Triangle(int(a), int(b), int(c)))
+    pts = coal.StdVec_Vec3s()
+    for v in V[keep]:
+        pts.append(v)
+    return coal.Convex(pts, tris)
+
+
+def workpiece_shape(spec: SurfaceSpec, length_scale: float) -> tuple[coal.CollisionGeometry, pin.SE3]:
+    """Collision shape of the workpiece surface and its placement in the part frame."""
+    if spec.type == "plane":
+        assert spec.size is not None  # a plane has its size (the cell parser's)
+        lx, ly = spec.size
+        return coal.Box(lx, ly, PLANE_THICKNESS), pin.SE3(np.eye(3), np.array([0, 0, -PLANE_THICKNESS / 2]))
+    if spec.type == "cylinder" and spec.angle >= 2 * np.pi - 1e-9:
+        return coal.Cylinder(spec.radius, spec.length), pin.SE3(pin.utils.rotate("y", np.pi / 2), np.zeros(3))
+    if spec.type == "sphere" and spec.angle >= np.pi - 1e-9:
+        return coal.Sphere(spec.radius), pin.SE3.Identity()
+    V, F = _surface_triangles(spec, length_scale)
+    return _bvh(V, F), pin.SE3.Identity()
+
+
+def obstacle_shape(o: ObstacleSpec, length_scale: float) -> coal.CollisionGeometry:
+    if o.type == "box":
+        assert o.size is not None  # a box has its size (the cell parser's)
+        return coal.Box(*map(float, o.size))
+    if o.type == "cylinder":
+        return coal.Cylinder(o.radius, o.length)
+    if o.type == "sphere":
+        return coal.Sphere(o.radius)
+    assert o.file is not None  # a mesh obstacle has its file (the cell parser's)
+    V, F = read_mesh(o.file, length_scale)
+    return _bvh(V, F)
+
+
+# --------------------------------------------------------------------------- URDF
+
