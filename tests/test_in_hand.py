@@ -18,7 +18,9 @@ from test_plan import read_joints
 
 from robotpolish.cell.parse import load_cell
 from robotpolish.cli import main
-from robotpolish.errors import CellError
+from robotpolish.errors import CellError, RobotpolishError
+from robotpolish.model.holding import PartInHand, ToolOnFlange, holding_type
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.scene import build_cell_model, home_check
 from robotpolish.outputs.folder import read_toolpath_csv
 from robotpolish.planning.ik import CellIK
@@ -245,3 +247,47 @@ def test_the_view_carries_the_toolpath_with_the_part(in_hand_plan, cm):
     shift = [c for c in cmds if c.get("type") == "set_transform" and c["path"] == "/meshcat"][-1]
     centre = -np.array(shift["matrix"], float).reshape(4, 4).T[:3, 3]
     assert np.linalg.norm(centre - cm.tool_world[:3, 3]) < 1.0  # the cell, not the part frame's origin
+
+
+@pytest.mark.parametrize("name", ["knee-in-hand.yaml", "knee.yaml"])
+def test_holding_row_figures_equal_the_batched_ones(name):
+    """The holding's two ways to the TCP in the toolpath frame agree: the IK's Pinocchio rows
+    (tcp_rows, figures) and the cell model's batched FK and Jacobians (tcp_poses, tcp_jacobians)."""
+    cm = build_cell_model(load_cell(CELLS / name))
+    kin = Kinematics(cm.model)
+    Q = cm.home + np.random.default_rng(5).uniform(-1.0, 1.0, size=(24, cm.model.nq))
+    P, R = cm.holding.tcp_rows(kin, Q)
+    T = cm.tcp_poses(Q)
+    assert np.abs(P - T[:, :3, 3]).max() < 1e-12 and np.abs(R - T[:, :3, :3]).max() < 1e-12
+    f = cm.holding.figures(kin, Q, (2, 3, 4))
+    p, Rb, J = cm.tcp_jacobians(Q)
+    assert np.abs(f.P - p).max() < 1e-12 and np.abs(f.R - Rb).max() < 1e-12
+    assert np.abs(f.J - J).max() < 1e-12
+    # the arm points, in the toolpath frame: the joints' origins seen from it
+    Rs, ps = cm.joint_frames(Q)
+    T0 = cm.frame_poses(cm.holding.moving_frame, Q) if isinstance(cm.holding, PartInHand) else None
+    for c, j in enumerate((2, 3, 4)):
+        want = ps[j] if T0 is None else np.einsum("nji,nj->ni", T0[:, :3, :3], ps[j] - T0[:, :3, 3])
+        assert np.abs(f.S[:, c] - want).max() < 1e-12
+
+
+def test_holding_of_the_placement_study():
+    """What the placement study asks the holding: what moves, what stands, the points it screens."""
+    held, flange = load_cell(CELLS / "knee-in-hand.yaml"), load_cell(CELLS / "knee.yaml")
+    assert holding_type(held) is PartInHand and holding_type(flange) is ToolOnFlange
+    assert PartInHand.moved("part") == "tool" and PartInHand.moved("tool") == "tool"
+    assert PartInHand.moved("robot") == "robot" and ToolOnFlange.moved("part") == "part"
+    with pytest.raises(RobotpolishError, match="move tool"):
+        ToolOnFlange.moved("tool")
+    assert (PartInHand.stand, PartInHand.stand_pose_key) == ("tool stand", "tool.pose")
+    assert (ToolOnFlange.stand, ToolOnFlange.stand_pose_key) == ("part", "workpiece.pose")
+    P = np.array([[0.01, 0.02, 0.03], [0.1, -0.05, 0.0]])
+    T, P_stand, P_world = PartInHand.screen_points(held, P)
+    assert np.allclose(P_stand[:, 0], [0, 0, 0, 1]) and np.allclose(P_world[:3, 0], held.tool.pose.xyz)
+    T, P_stand, P_world = ToolOnFlange.screen_points(flange, P)
+    assert np.allclose(T @ P_stand, P_world) and np.allclose(P_world[:3].T, P)
+    # the held part's extent: at least the farthest given point from the flange
+    M = held.workpiece.mount.matrix
+    far = float(np.linalg.norm(P @ M[:3, :3].T + M[:3, 3], axis=1).max())
+    assert PartInHand.mount_extent(held, P) >= far - 1e-12
+    assert ToolOnFlange.mount_extent(flange) == pytest.approx(float(np.linalg.norm(flange.tool.mount.xyz)), abs=0)

@@ -75,17 +75,21 @@ class Figures(NamedTuple):
 class Holding(Protocol):
     """What differs between a tool on the flange and a part in hand (see the module docstring)."""
 
-    #: frame id of ``tcp`` in the cell model
-    tcp_frame: int
-    #: frame id of the frame that moves with the flange and that FK follows (``tcp`` or ``part``)
-    moving_frame: int
-    #: frame names the IK needs in the cell URDF
-    frame_names: tuple[str, ...]
-    #: what stands in the cell, as the placement study says it (``"part"`` or ``"tool stand"``)
-    stand: str
-    #: the cell key of the standing thing's pose (``"workpiece.pose"`` or ``"tool.pose"``)
-    stand_pose_key: str
-
+    @property
+    def tcp_frame(self) -> int:
+        """Frame id of ``tcp`` in the cell model."""
+    @property
+    def moving_frame(self) -> int:
+        """Frame id of the frame that moves with the flange and that FK follows (``tcp`` or ``part``)."""
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        """Frame names the IK needs in the cell URDF."""
+    @property
+    def stand(self) -> str:
+        """What stands in the cell, as the placement study says it (``"part"`` or ``"tool stand"``)."""
+    @property
+    def stand_pose_key(self) -> str:
+        """The cell key of the standing thing's pose (``"workpiece.pose"`` or ``"tool.pose"``)."""
     @property
     def toolpath_frame(self) -> tuple[int, np.ndarray]: ...
     @property
@@ -109,6 +113,11 @@ class Holding(Protocol):
     def marker_point(self, position: np.ndarray) -> np.ndarray: ...
     def toolpath_mount(self) -> tuple[int, np.ndarray] | None: ...
     def view_points(self, cell: Cell, toolpath) -> list[np.ndarray]: ...
+    # the placement study's, before any model (static methods of the holding's type)
+    def moved(self, move: str) -> str: ...
+    def mount_extent(self, cell: Cell, points=None) -> float: ...
+    def screen_points(self, cell: Cell, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def carried_extent(self, cell: Cell, P_stand: np.ndarray, scale: float) -> tuple[float, float]: ...
 
 
 def _given(pose: Pose | None, key: str) -> Pose:
@@ -499,3 +508,8 @@ def make_holding(cell: Cell, model: pin.Model) -> ToolOnFlange | PartInHand:
     pf = model.frames[part]
     return PartInHand(tcp, part, pin.SE3(model.frames[tcp].placement), int(pf.parentJoint),
                       pin.SE3(pf.placement), _given(cell.workpiece.mount, "workpiece.mount"))
+
+
+def _conforms(h: ToolOnFlange | PartInHand) -> Holding:
+    """Both holdings are :class:`Holding` s (mypy checks this function)."""
+    return h

@@ -52,7 +52,7 @@ from robotpolish.model.collision import (
     reset_gjk_guesses,
     workpiece_shape,
 )
-from robotpolish.model.holding import PartInHand, ToolOnFlange, make_holding
+from robotpolish.model.holding import Holding, make_holding
 from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.robots import RobotDefinition, load_robot
 from robotpolish.model.urdf import (
@@ -109,7 +109,7 @@ class CellModel(CollisionQueries):
     collision_model: pin.GeometryModel
     collision_data: pin.GeometryData
     tcp_frame: int
-    holding: ToolOnFlange | PartInHand
+    holding: Holding
     kinematics: Kinematics
     pairs: list
     pair_kinds: list
