@@ -14,6 +14,7 @@ import yaml
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import SurfaceSpec
 from robotpolish.model.collision import _interference, _surface_triangles
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.scene import build_cell_model, home_check
 from robotpolish.model.surfaces import _grid_faces
 from robotpolish.planning.ik import solve_toolpath
@@ -109,6 +110,37 @@ def test_batched_forward_kinematics_match_pinocchio(tmp_path, robot):
     ga, gw = cm.abrasive_geometry, cm.workpiece_geometry
     assert cm.geometry_names[ga] == "tool:abrasive" and cm.geometry_names[gw] == "workpiece"
     assert cm.pairs[cm.pair_kinds.index("process")] == (ga, gw)
+
+
+@pytest.mark.parametrize("robot", ["ur10", "kr16"])
+def test_frame_jacobians_are_finite_differences_of_the_frame_poses(tmp_path, robot):
+    """Kinematics.frame_jacobians, at the frame's origin and at a fixed world point: a joint step
+    moves the point (the frame's origin, or the world point carried by the flange) and turns the
+    frame as J dq predicts (central differences of the batched poses, fixed seed)."""
+    data = yaml.safe_load(yaml.safe_dump(BASE))
+    data["robot"] = {"model": robot, "base": {"xyz": [100, -200, 300], "rpy": [10, 0, 90]}}
+    (tmp_path / "jac.yaml").write_text(yaml.safe_dump(data))
+    cm = build_cell_model(load_cell(tmp_path / "jac.yaml"))
+    kin, f = Kinematics(cm.model), cm.tcp_frame
+    Q = cm.home + np.random.default_rng(11).uniform(-1.0, 1.0, (20, cm.model.nq))
+    point = np.array([0.4, -0.3, 0.9])  # [m] in the world
+    P, R, J = kin.frame_jacobians(f, Q)
+    P2, R2, Jp = kin.frame_jacobians(f, Q, point=point)
+    assert np.array_equal(P, P2) and np.array_equal(R, R2) and np.array_equal(J[:, 3:], Jp[:, 3:])
+    T = kin.frame_poses(f, Q)
+    assert np.abs(T[:, :3, 3] - P).max() < 1e-12 and np.abs(T[:, :3, :3] - R).max() < 1e-12
+    h = 1e-6
+    for k in range(cm.model.nq):
+        dq = np.zeros(cm.model.nq)
+        dq[k] = h
+        Tp, Tm = kin.frame_poses(f, Q + dq), kin.frame_poses(f, Q - dq)
+        v = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h)
+        W = np.einsum("nij,nkj->nik", Tp[:, :3, :3] - Tm[:, :3, :3], T[:, :3, :3]) / (2 * h)
+        w = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+        # the world point rides with the frame: its velocity is v + w x (point - p)
+        vp = v + np.cross(w, point - T[:, :3, 3])
+        assert np.abs(J[:, :3, k] - v).max() < 1e-8 and np.abs(J[:, 3:, k] - w).max() < 1e-8
+        assert np.abs(Jp[:, :3, k] - vp).max() < 1e-8
 
 
 def test_base_pose_and_placo(tmp_path):
