@@ -143,8 +143,7 @@ class CellIK:
 
     Args:
         cell_model: a :class:`robotpolish.model.scene.CellModel` (or anything with its attributes:
-            ``urdf_text``, ``model`` (fixed-base, nq = 6), ``tcp_frame_name``, ``robot``,
-            ``holding``).
+            ``urdf_text``, ``model`` (fixed-base, nq = 6), ``robot``, ``holding``).
         options: :class:`IKOptions`.
     """
 
@@ -158,7 +157,6 @@ class CellIK:
         self.upper = np.asarray(robot_def.upper, dtype=float)
         self.velocity = np.asarray(robot_def.velocity, dtype=float)
         self.home = np.clip(np.asarray(robot_def.home, dtype=float), self.lower, self.upper)
-        self.tcp_name = getattr(cell_model, "tcp_frame_name", "tcp")
         self.holding = holding = cell_model.holding
 
         # placo robot, kinematics only
@@ -200,7 +198,6 @@ class CellIK:
         # Pinocchio check model (fixed base), own data
         self.pmodel = cell_model.model
         self.kin = Kinematics(self.pmodel)
-        self.pdata = self.kin.data
         names = [self.pmodel.names[i] for i in range(1, self.pmodel.njoints)]
         if tuple(names[:6]) != self.joint_names:
             raise IKError(f"Pinocchio model joints {names} differ from robot joints {self.joint_names}")
