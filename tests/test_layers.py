@@ -116,3 +116,16 @@ def test_ruff_check_passes():
     res = subprocess.run([ruff, "check", "robotpolish", "tests", "benchmarks"], cwd=ROOT, capture_output=True,
                          text=True)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_mypy_passes():
+    mypy = shutil.which("mypy") or str(Path(sys.executable).with_name("mypy"))
+    if not Path(mypy).exists():
+        pytest.skip("mypy is not installed (pip install -e '.[test]')")
+    res = subprocess.run([mypy], cwd=ROOT, capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_no_module_over_600_lines():
+    long = {str(p.relative_to(ROOT)): n for p, _ in _modules() if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, long

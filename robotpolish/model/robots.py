@@ -487,3 +487,14 @@ def robot_summary(robot: RobotDefinition) -> dict:
         "source": robot.source or str(robot.urdf),
         "file": str(robot.file),
     }
+
+
+def robot_table(robots: list[RobotDefinition]) -> str:
+    """The text of ``robotpolish robots``: one row per robot (name, axes, reach [mm], controller
+    language, description), then each one's sources."""
+    rows = [robot_summary(r) for r in robots]
+    lines = [f"{'name':<9} {'axes':>4} {'reach':>9}  {'language':<9} robot"]
+    lines += [f"{r['name']:<9} {r['axes']:>4} {r['reach_m'] * 1e3:>6.0f} mm  {r['controller']:<9} {r['description']}"
+              for r in rows]
+    lines += ["", "sources:"] + [f"  {r['name']}: {' '.join(str(r['source']).split())}" for r in rows]
+    return "\n".join(lines)

@@ -19,8 +19,9 @@ import pinocchio as pin
 
 from robotpolish.cell.spec import Cell, rpy_matrix
 from robotpolish.errors import CellError, RobotpolishError
+from robotpolish.model.holding import holding_type
+from robotpolish.model.kinematics import Kinematics
 from robotpolish.model.robots import flange_reach, kinematics_only, load_robot
-from robotpolish.model.surfaces import make_surface
 from robotpolish.outputs.programs import check_pass_fits
 from robotpolish.pipeline import load_cell
 from robotpolish.planning.toolpath import build_toolpath
@@ -88,38 +89,16 @@ class _Reach:
     mount: float  # [m] flange -> TCP (tool on the flange), or the held part's extent (part in hand)
 
 
-def part_extent(cell, points=None) -> float:
-    """[m] The held part's extent on the flange (part in hand): the largest distance from the
-    flange to the part's surface points and to ``points`` ((n, 3) part frame [m], e.g. the
-    toolpath's TCP points, which stand off the surface by ``r - d0``), through ``workpiece.mount``."""
-    V, _ = make_surface(cell.workpiece.surface, cell.length_scale).triangles()
-    pts = np.asarray(V, dtype=float) if points is None else np.vstack([V, np.asarray(points, dtype=float)])
-    M = cell.workpiece.mount.matrix
-    return float(np.linalg.norm(pts @ M[:3, :3].T + M[:3, 3], axis=1).max())
-
-
 def _robot(cell, points=None) -> _Reach:
     """The robot's reach figures; ``mount``: flange -> TCP for a tool on the flange, the part's
-    extent (:func:`part_extent` of the toolpath ``points``) for a part in hand."""
+    extent (of the toolpath ``points``, part frame [m]) for a part in hand (the holding's
+    ``mount_extent``)."""
     robot = load_robot(cell.robot.model, cell.path.parent if cell.path else None)
     model = pin.buildModelFromXML(kinematics_only(robot.urdf.read_text()))
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    s = data.oMi[model.getJointId(robot.joints[1])].translation
+    s = Kinematics(model).joint_placements(pin.neutral(model))[model.getJointId(robot.joints[1])].translation
     radial, shoulder = flange_reach(robot)
-    mount = part_extent(cell, points) if cell.workpiece.in_hand else float(np.linalg.norm(cell.tool.mount.xyz))
+    mount = holding_type(cell).mount_extent(cell, points)
     return _Reach(float(np.hypot(s[0], s[1])), float(s[2]), shoulder, radial, mount)
-
-
-def _tool_extent(cell) -> tuple[float, float]:
-    """A fixed tool's bodies (abrasive, holder, spindle) seen from its TCP: (their length plus the
-    spindle's radius [m]: the horizontal reach of the stand's obstacles carried with it by
-    default, the height of the bodies' top above the TCP [m])."""
-    t = cell.tool
-    lo, hi = -t.length / 2, t.length / 2 + t.holder_length + t.spindle_length
-    radius = max(t.radius, t.holder_radius, t.spindle_radius)
-    az = float(cell.tool.pose.matrix[2, 2])  # the tool axis' vertical component
-    return hi + radius, max(lo * az, hi * az) + radius
 
 
 def _transform(xyz, rpy_deg) -> np.ndarray:
@@ -158,8 +137,9 @@ class SearchSpace:
         return float(self.cell.length_scale)
 
     @property
-    def in_hand(self) -> bool:
-        return bool(self.cell.workpiece.in_hand)
+    def holding(self):
+        """The cell's holding type (:func:`~robotpolish.model.holding.holding_type`)."""
+        return holding_type(self.cell)
 
     @property
     def reach_units(self) -> float:
@@ -182,13 +162,9 @@ def _what_moves(cell, move: str) -> tuple[str, str, str]:
     """``(move, moved, pose_key)`` of :class:`SearchSpace` for ``move`` (part, robot or tool)."""
     if move not in MOVES:
         raise RobotpolishError(f"unknown move {move!r}; expected part, robot or tool (a part in hand)")
-    in_hand = cell.workpiece.in_hand
-    if move == "tool" and not in_hand:
-        raise RobotpolishError("move tool: the tool rides on the flange in this cell (tool.mount); move the part "
-                               "(workpiece.pose) or the robot")
-    move = "part" if move == "tool" else move
-    moved = "tool" if in_hand and move == "part" else move
-    return move, moved, "tool.pose" if in_hand else "workpiece.pose"
+    kind = holding_type(cell)
+    moved = kind.moved(move)  # what moves, for the result and its texts (raises for a tool that cannot)
+    return ("part" if move == "tool" else move), moved, kind.stand_pose_key
 
 
 def _reach_points(cell) -> np.ndarray:
@@ -214,17 +190,9 @@ def search_space(cell_path: Path, move: str) -> SearchSpace:
     move, moved, pose_key = _what_moves(cell, move)
     base = cell_data(cell_path)
     P = _reach_points(cell)
-    in_hand = cell.workpiece.in_hand
-    rb = _robot(cell, P if in_hand else None)
-    if in_hand:
-        # the points the reach screen tests: the fixed TCP, in the moved pose's frame (the tool's
-        # own: its origin) and in the world; the toolpath is in the held part's frame
-        assert cell.tool.pose is not None  # a part in hand has a fixed tool
-        P_part = np.array([[0.0], [0.0], [0.0], [1.0]])
-        P_world = cell.tool.pose.matrix @ P_part
-    else:
-        P_world = np.c_[P, np.ones(len(P))].T
-        P_part = np.linalg.inv(cell.workpiece.pose.matrix) @ P_world  # 4 x n
+    rb = _robot(cell, P)
+    # the points the reach screen tests (4 x n), in the moved pose's frame and in the world
+    _, P_part, P_world = holding_type(cell).screen_points(cell, P)
     part_xyz, part_rpy = _xyz_rpy(_get_pose(base, pose_key))
     base_xyz, base_rpy = _xyz_rpy(_get_pose(base, "robot.base"))
     return SearchSpace(cell, cell_path, base, move, moved, pose_key, rb, cell.robot.base.matrix, P_part, P_world,
@@ -262,11 +230,7 @@ def carried_obstacles(s: SearchSpace, carry: list[str] | None) -> list[int]:
             raise CellError(f"no obstacle named {unknown[0]!r}; the cell has: {', '.join(names) or 'none'}",
                             s.cell_path, "obstacles")
         return [names[n] for n in carry]
-    if s.in_hand:  # the stand's obstacles: under and around the fixed tool's bodies
-        extent, above = (v / s.scale for v in _tool_extent(s.cell))
-    else:
-        extent = float(np.max(np.hypot(s.P_part[0], s.P_part[1]))) / s.scale + s.cell.tool.radius / s.scale
-        above = 0.0
+    extent, above = s.holding.carried_extent(s.cell, s.P_part, s.scale)
     x0, y0, z0 = s.part_xyz
     out = []
     for i, o in enumerate(obstacles):

@@ -415,7 +415,7 @@ def place(cell_path, *, move: str = "part", region: dict | None = None, carry: l
     rows = reach_rows(s, region, default_xy)
     overrides = {r["candidate"]: candidate_overrides(s, carried, r["x"], r["y"], r["z"], r["yaw"]) for r in rows}
     secs = {"reach": time.perf_counter() - t}
-    holder = "tool stand" if s.in_hand else "part"
+    holder = s.holding.stand
     say(f"place: {len(rows)} candidates ({s.moved}), {sum(not r['why'] for r in rows)} within reach"
         + (f"; carrying {', '.join(carried_names)} with the {holder}" if carried_names else ""))
     chosen = _to_screen(s, rows, screen)
