@@ -146,7 +146,7 @@ class CarrierSpec:
 
 @dataclass(frozen=True)
 class PatternSpec:
-    """Elementary pattern (DESIGN §2). ``R`` and ``a`` in the pattern plane [m]."""
+    """Elementary pattern (docs/design.md §2). ``R`` and ``a`` in the pattern plane [m]."""
 
     type: str
     R: float  # [m] half amplitude along the tool axis

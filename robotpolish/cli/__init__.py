@@ -219,7 +219,3 @@ def _internal_error(exc: Exception, command: str) -> int:
     print(f"robotpolish: internal error ({type(exc).__name__}: {exc}); this is a bug in robotpolish, "
           f"please report it; {where}", file=sys.stderr)
     return 3
-
-
-if __name__ == "__main__":
-    sys.exit(main())
