@@ -15,6 +15,7 @@ while the checks run (the command line's ``plan -o``).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -207,6 +208,7 @@ def plan_and_write(cell_or_path, out, *, pattern=None, loop_time=None, executor=
                    output_progress=None) -> Plan:
     """:func:`plan` and :meth:`Plan.export` in one task graph: the figures are drawn while the
     checks run. Returns the plan; the files are in ``out``."""
+    started = time.perf_counter()
     executor = executor if executor is not None else default_executor()
     motion, prepared = plan_motion_checked(cell_or_path, pattern=pattern, loop_time=loop_time, executor=executor,
                                            progress=progress, work_limits=work_limits)
@@ -218,5 +220,5 @@ def plan_and_write(cell_or_path, out, *, pattern=None, loop_time=None, executor=
         return made[-1]
 
     write_outputs(motion, out, make_plan=make, known=dict(prepared), plan_tasks=plan_tasks(motion), executor=executor,
-                  formats=formats, force=force, command=command, progress=output_progress)
+                  formats=formats, force=force, command=command, progress=output_progress, started=started)
     return made[-1]

@@ -110,7 +110,7 @@ def plan_motion_checked(cell_or_path, *, pattern=None, loop_time=None, executor=
         if isinstance(exc, CellError):  # name the file and line where a stage named only the key
             raise cell.locate(exc) from None
         raise
-    return replace(motion, stage_seconds={"model": t_model, **motion.stage_seconds}), prepared
+    return replace(motion, stage_seconds={**motion.stage_seconds, "model": t_model}), prepared
 
 
 def task_seconds(values: dict) -> dict:

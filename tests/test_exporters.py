@@ -352,3 +352,19 @@ def test_joints_wrap_into_controller_range(tmp_path):
         export_program("rapid", bad, robot, make_info(), tmp_path / "bad")
 
 
+
+
+@pytest.mark.parametrize("fmt", ["csv", "urscript", "krl", "rapid", "fanuc"])
+def test_a_programs_texts_are_the_files_it_writes(fmt, tmp_path):
+    """Exporter.texts (what the plan's writer writes) gives, byte for byte, the files export writes."""
+    e = EXPORTERS[fmt]
+    robot, traj, info = make_robot(LANG.get(fmt, "rapid")), make_trajectory(), make_info(True)
+    texts = e.texts(traj, robot, info)
+    written = e.export(traj, robot, info, tmp_path)
+    assert sorted(p.name for p in written) == sorted(n for n in texts if fmt != "csv") + (
+        ["joints.csv", "trajectory.json"] if fmt == "csv" else [])
+    for name, text in texts.items():
+        assert (tmp_path / name).read_bytes() == text.encode("ascii", "replace"), name
+    first = next(iter(texts.values()))
+    head = first[:3000]
+    assert ('"verified": true' in first) if fmt == "csv" else ("VERIFIED (all" in head and "UNVERIFIED" not in head)

@@ -17,13 +17,11 @@ from robotpolish.outputs.exporters import (
     EXPORTERS,
     ProgramInfo,
     coarse_step_advice,
-    export_program,
     export_toolpath,
     loop_time_cap,
 )
 from robotpolish.outputs.exporters._common import check_language, write_all
 from robotpolish.outputs.exporters.controller import ControllerPrediction
-from robotpolish.outputs.exporters.joint_csv import json_text
 from robotpolish.planning.motion import Motion
 
 
@@ -142,10 +140,9 @@ def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, ok
             loops = sum(p.loops for p in toolpath.passes)
             written += export_toolpath(fmt, toolpath, cell, replace(info, cycle_time=loops * cell.process.loop_time),
                                        out)
-        elif fmt == "csv":  # joints.csv is written with the views, whatever the checks say
-            written += write_all({out / "trajectory.json": json_text(motion.trajectory, info)})
-        else:
-            written += export_program(fmt, motion.trajectory, motion.cell_model.robot, info, out)
+            continue
+        files = e.texts(motion.trajectory, motion.cell_model.robot, info)
+        written += write_all({out / name: text for name, text in files.items()})
     return written
 
 

@@ -76,6 +76,14 @@ def output_tasks(motion: Motion) -> dict[str, Task]:
     }
 
 
+def _drawn(analyse: Task, draw: Task, needed: tuple) -> tuple:
+    """The analysis task's value and then the figures task's on it, in one process:
+    ``((analysis, figures), (seconds, seconds))``."""
+    a = analyse.fn(*needed)
+    figs = draw.fn(a)
+    return (a[0], figs[0]), (a[1], figs[1])
+
+
 @dataclass
 class _Writer:
     """The one place that touches the output folder: writes each value as it arrives."""
@@ -94,10 +102,15 @@ class _Writer:
     plan: PlanResult | None = None
     view: str | None = None
     view_written: bool = False
+    programs_written: bool = False
     n_done: int = 0
 
     def done(self, name: str, value) -> None:
         value, seconds = value
+        if name == "drawn":  # the analysis and its figures, made in one process
+            (self.values["analysis"], self.values["figures"]), (self.seconds["analysis"], self.seconds["figures"]) = \
+                value, seconds
+            name, value, seconds = "figures", self.values["figures"], self.seconds["figures"]
         self.n_done += 1
         if self.progress:
             self.progress(self.n_done, self.total)
@@ -111,9 +124,7 @@ class _Writer:
             self.view = value
         if self.plan is None and all(k in self.values for k in PLAN_RESULTS):
             self.plan = self.make_plan({k: self.values[k] for k in PLAN_RESULTS}, dict(self.seconds))
-            # the programs here, while the children draw
-            self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, ok=self.plan.ok,
-                                           formats=self.formats, force=self.force, command=self.command)
+        self.programs()
         if self.view is not None and not self.view_written and "verification" in self.values:
             verification = self.values["verification"]
             collision = verification["collision"]
@@ -122,7 +133,15 @@ class _Writer:
             (self.tmp / "view.html").write_text(self.view, encoding="utf-8")
             self.view_written = True
 
-    def finish(self, t0: float) -> list[str]:
+    def programs(self) -> None:
+        """The programs, once the plan is known; here, while the children draw."""
+        if self.plan is None or self.programs_written:
+            return
+        self.programs_written = True
+        self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, ok=self.plan.ok,
+                                       formats=self.formats, force=self.force, command=self.command)
+
+    def finish(self, t0: float, started: float | None = None) -> list[str]:
         """report.html with its figures, and report.json; returns the names of every file written."""
         assert self.plan is not None
         t = time.perf_counter()
@@ -135,6 +154,8 @@ class _Writer:
                      standard=joint_figs)
         secs = {**self.plan.stage_seconds, **self.seconds, "html": time.perf_counter() - t,
                 "outputs": time.perf_counter() - t0}
+        if started is not None:
+            secs["total"] = time.perf_counter() - started
         report["stage_seconds"] = jsonable(secs)
         report["outputs"] = sorted({"report.json", *(p.name for p in self.written),
                                     *(p.name for p in self.tmp.iterdir())})
@@ -144,7 +165,7 @@ class _Writer:
 
 def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], PlanResult], known: dict,
                   plan_tasks: dict[str, Task] | None = None, executor, formats: tuple, force: bool = False,
-                  command: str = "", progress=None) -> tuple[PlanResult, list[Path]]:
+                  command: str = "", progress=None, started: float | None = None) -> tuple[PlanResult, list[Path]]:
     """Run the output tasks (and ``plan_tasks``, the plan's own results, when they are not ``known``)
     on ``executor`` and write every file into ``out``.
 
@@ -153,6 +174,7 @@ def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], Plan
         known: values already computed, each ``(value, seconds)`` (e.g. the plan's results, the
             ideal contact map and the scene made beside the IK).
         progress: optional ``progress(done, total)`` as the tasks end.
+        started: when the plan started (``time.perf_counter()``), for ``stage_seconds.total``.
 
     Returns:
         the plan and the paths written, in ``out``.
@@ -160,6 +182,9 @@ def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], Plan
     out = Path(out)
     t0 = time.perf_counter()
     tasks = {**(plan_tasks or {}), **output_tasks(motion)}
+    if "analysis" in tasks and "analysis" not in known:  # one process: matplotlib and the analysis once
+        analyse, draw = tasks.pop("analysis"), tasks.pop("figures")
+        tasks["drawn"] = Task(lambda *v: _drawn(analyse, draw, v), analyse.needs)
     with output_dir(out) as tmp:
         w = _Writer(tmp, motion, make_plan, formats, force, command, progress,
                     total=len([n for n in tasks if n not in known]))
@@ -167,10 +192,9 @@ def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], Plan
             w.values[name] = value[0]
         if all(k in known for k in PLAN_RESULTS):
             w.plan = make_plan({k: known[k][0] for k in PLAN_RESULTS}, {})
-            w.written += write_programs(motion, dict(w.plan.programs), tmp, ok=w.plan.ok, formats=formats,
-                                        force=force, command=command)
+            w.programs()
         run_graph(tasks, executor, done=known, on_done=w.done)
-        names = w.finish(t0)
+        names = w.finish(t0, started)
     assert w.plan is not None  # finish() needs it
     return w.plan, [out / n for n in names]
 

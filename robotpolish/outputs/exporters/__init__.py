@@ -77,6 +77,14 @@ class Exporter:
     predictor: Callable[..., ControllerPrediction] | None = None
     longest_pass: Callable[[RobotDefinition, float], float] | None = None
     pass_at_step: Callable[[float], float] | None = None
+    texts_of: Callable[..., dict[str, str]] | None = None
+
+    def texts(self, trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo) -> dict[str, str]:
+        """Check the controller language, then the program's files' texts, ``{file name: text}``
+        (a robot program format; what :meth:`export` writes)."""
+        check_language(self.name, self.language, robot)
+        assert self.texts_of is not None, f"{self.name} is a toolpath format"
+        return self.texts_of(trajectory, robot, info)
 
     def export(self, trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
                out_dir: Path, **options) -> list[Path]:
@@ -104,19 +112,20 @@ EXPORTERS: dict[str, Exporter] = {
     e.name: e
     for e in (
         Exporter("csv", joint_csv.LANGUAGE, joint_csv.export,
-                 "joint CSV and ROS JointTrajectory JSON, model convention, any robot"),
+                 "joint CSV and ROS JointTrajectory JSON, model convention, any robot",
+                 texts_of=joint_csv.program_texts),
         Exporter("urscript", urscript.LANGUAGE, urscript.export,
                  "Universal Robots URScript, one servoj per sample", "trajectory",
-                 urscript.samples, urscript.predict),
+                 urscript.samples, urscript.predict, texts_of=urscript.program_texts),
         Exporter("krl", krl.LANGUAGE, krl.export,
                  "KUKA KRL .src/.dat, PTP_SPLINE of SPTP points timed by TIME_BLOCK", "trajectory",
-                 krl.samples, krl.predict, pass_at_step=krl.pass_at_step),
+                 krl.samples, krl.predict, pass_at_step=krl.pass_at_step, texts_of=krl.program_texts),
         Exporter("rapid", rapid.LANGUAGE, rapid.export,
                  "ABB RAPID module, jointtarget arrays and MoveAbsJ \\T", "trajectory",
-                 rapid.samples, rapid.predict, rapid.longest_pass),
+                 rapid.samples, rapid.predict, rapid.longest_pass, texts_of=rapid.program_texts),
         Exporter("fanuc", fanuc.LANGUAGE, fanuc.export,
                  "Fanuc TP .ls, timed joint moves J P[i] <ms>msec CNT100", "trajectory",
-                 fanuc.samples, fanuc.predict, fanuc.longest_pass),
+                 fanuc.samples, fanuc.predict, fanuc.longest_pass, texts_of=fanuc.program_texts),
         Exporter("sinumerik", sinumerik.LANGUAGE, sinumerik.export,
                  "Sinumerik 840D part program, POLY blocks with TRAORI, for a 5-axis machine", "toolpath"),
     )

@@ -75,6 +75,12 @@ def json_text(trajectory: Trajectory, info: ProgramInfo) -> str:
     return f'{head}, "points": [\n{points}\n  ], {tail}\n'
 
 
+def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo) -> dict[str, str]:
+    """``{file name: text}`` of the ``csv`` format's program: ``trajectory.json`` (``joints.csv`` is
+    written with the plan's views, whatever the checks say)."""
+    return {"trajectory.json": json_text(trajectory, info)}
+
+
 def export(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
            out_dir: Path) -> list[Path]:
     """Write ``joints.csv`` and ``trajectory.json`` in ``out_dir``; returns their paths."""

@@ -136,6 +136,11 @@ def predict(trajectory: Trajectory, robot: RobotDefinition, tcp_poses, tolerance
                      tcp_poses, robot, tolerance)
 
 
+def program_texts(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo) -> dict[str, str]:
+    """``{file name: text}``: the one ``<program_name>.script``."""
+    return {f"{info.program_name}.script": program_text(trajectory, robot, info, LOOKAHEAD_TIME, GAIN, True)}
+
+
 def export(trajectory: Trajectory, robot: RobotDefinition, info: ProgramInfo,
            out_dir: Path, lookahead_time: float = LOOKAHEAD_TIME,
            gain: float = GAIN, feedforward: bool = True) -> list[Path]:
