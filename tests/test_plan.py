@@ -1,6 +1,7 @@
 """`robotpolish plan` end to end: u ∝ t from the exported joints, limits, junctions, outputs."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -150,11 +151,15 @@ def test_too_short_loop_time_reports_binding_joint_and_feasible_time(tmp_path, c
     ("out_of_reach.yaml", "reach", "waypoints"),
     ("spindle_hits_part.yaml", "collision", "tool:spindle <-> workpiece"),
 ])
-def test_failing_cells_exit_1_and_write_no_program(tmp_path, capsys, name, check, needle):
+def test_failing_cells_exit_1_and_write_no_program(tmp_path, capfd, name, check, needle):
     out = tmp_path / "out"
-    assert main(["plan", str(CELLS / "failing" / name), "-o", str(out)]) == 1
-    printed = capsys.readouterr().out
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["plan", str(CELLS / "failing" / name), "-o", str(out)]) == 1
+    printed, err = capfd.readouterr()
     assert needle in printed
+    # no Python warning reaches the console, from this process or a forked one
+    assert not [str(w.message) for w in caught if "robotpolish" in w.filename] and "Warning" not in err, err
     # the search says what it kept and why, not only what it tried
     assert "search: kept as planned" in printed and "none screens clear" in printed
     report = json.loads((out / "report.json").read_text())

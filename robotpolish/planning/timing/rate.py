@@ -174,7 +174,7 @@ def max_uniform_rate(spline: CubicSpline, limits: JointLimits) -> UniformRate:
     d1, tau1, d2, tau2 = _interval_extrema(spline)
     if d1.shape[1] != limits.dof:
         raise ValueError(f"path has {d1.shape[1]} joints, limits {limits.dof}")
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):  # a joint that barely moves: no limit there (inf)
         rv = limits.velocity / d1  # (n-1, dof)
         ra = np.sqrt(limits.acceleration / d2)
     r = np.minimum(rv, ra)
