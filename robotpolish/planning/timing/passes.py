@@ -63,8 +63,9 @@ class TimingWarning:
         pass_index: pass number.
         loop_time_s: requested seconds per loop [s].
         min_feasible_loop_time_s: shortest loop time at constant rate [s].
-        joint, u, kind: the binding joint, where it binds [loops] and which limit
+        joint, u, kind: the binding joint (0-based), where it binds [loops] and which limit
             (``"velocity"`` or ``"acceleration"``).
+        joint_name: that joint as the robot file names it (messages).
     """
 
     pass_index: int
@@ -73,13 +74,15 @@ class TimingWarning:
     joint: int
     u: float
     kind: str
+    joint_name: str = ""
 
     @property
     def message(self) -> str:
         return (
             f"pass {self.pass_index}: loop_time {self.loop_time_s:.4g} s is shorter than the "
-            f"{self.min_feasible_loop_time_s:.4g} s the joints allow at constant rate (joint "
-            f"{self.joint} {self.kind} binds at u = {self.u:.4g}); TOPP-RA slows down there"
+            f"{self.min_feasible_loop_time_s:.4g} s the joints allow at constant rate "
+            f"({self.joint_name or f'joint {self.joint + 1}'} {self.kind} binds at u = {self.u:.4g}); TOPP-RA slows "
+            "down there"
         )
 
 
@@ -315,7 +318,8 @@ def time_pass(
     x = spline.x
     warning = None
     if not uni.allows(loop_time):
-        warning = TimingWarning(pj.index, loop_time, uni.min_feasible_loop_time_s, uni.joint, uni.u, uni.kind)
+        warning = TimingWarning(pj.index, loop_time, uni.min_feasible_loop_time_s, uni.joint, uni.u, uni.kind,
+                                limits.name(uni.joint))
         logger.warning(warning.message)
 
     bad = uni.interval_rate < rate * (1.0 - RATE_RTOL)

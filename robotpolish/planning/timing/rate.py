@@ -33,11 +33,13 @@ class JointLimits:
         velocity: (dof,) [rad/s].
         acceleration: (dof,) [rad/s^2].
         jerk: (dof,) [rad/s^3]; used by the link moves only (TOPP-RA is second order).
+        names: the joints' names in the robot file (empty: unnamed), for messages.
     """
 
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+    names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         arrays = []
@@ -61,6 +63,10 @@ class JointLimits:
     def dof(self) -> int:
         return len(self.velocity)
 
+    def name(self, j: int) -> str:
+        """Joint ``j`` (0-based) as the robot file names it, else ``joint <j + 1>`` (counted from 1)."""
+        return self.names[j] if j < len(self.names) else f"joint {j + 1}"
+
     @classmethod
     def from_robot(
         cls, robot: RobotDefinition, velocity_scale: float = 1.0, acceleration_scale: float = 1.0
@@ -73,6 +79,7 @@ class JointLimits:
             np.asarray(robot.velocity) * velocity_scale,
             np.asarray(robot.acceleration) * acceleration_scale,
             np.asarray(robot.jerk) * acceleration_scale,
+            tuple(robot.joints),
         )
 
 
