@@ -31,7 +31,9 @@ from robotpolish.outputs.live_view import open_viewer
 from robotpolish.outputs.plan_report import markers, report_json, summary_lines
 from robotpolish.outputs.programs import (
     ProgramCheck,
+    Written,
     formats_loop_time_cap,
+    left_out,
     program_advice,
 )
 from robotpolish.outputs.write import view_page, write_outputs, write_plan, write_report_page
@@ -142,13 +144,15 @@ class Plan:
         return home_check(self.cell_model)
 
     def export(self, out, *, formats=None, force: bool = False, command: str | None = None,
-               progress=None) -> list[Path]:
+               progress=None) -> Written:
         """Write everything ``robotpolish plan -o out`` writes (:func:`~robotpolish.outputs.write.write_plan`):
-        programs only when :attr:`ok`, or with ``force`` (their headers say UNVERIFIED). Returns the paths."""
+        programs only when :attr:`ok`, or with ``force`` (their headers say UNVERIFIED). Returns the
+        paths, with ``left_out``: each program format not written, and why."""
         formats = program_formats(self.cell, self.cell_model, formats)
         command = command or f"robotpolish.plan({str(self.cell.path or self.cell.name)!r}).export(...)"
-        return write_plan(self, out, executor=self.executor or default_executor(), formats=formats, force=force,
-                          command=command, progress=progress, prepared=dict(self.prepared))
+        paths = write_plan(self, out, executor=self.executor or default_executor(), formats=formats, force=force,
+                           command=command, progress=progress, prepared=dict(self.prepared))
+        return Written(paths, left_out(self.programs, formats, ok=self.ok, force=force, failures=self.failures))
 
     def write_report(self, out) -> Path:
         """Write ``report.html`` and its figures into the folder ``out`` (created if missing)."""

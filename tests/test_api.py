@@ -96,10 +96,16 @@ def test_plan_values_are_the_stage_values(knee_both):
 def test_a_failing_plan_exports_no_program(tmp_path):
     p = rp.plan(CELLS / "failing" / "loop_time.yaml")
     assert p.ok is False and "limits.rate" in p.failures
-    names = {f.name for f in p.export(tmp_path / "out")}
+    written = p.export(tmp_path / "out")
+    names = {f.name for f in written}
     assert "report.json" in names and "joints.csv" in names
     assert not [n for n in names if n.startswith("program") or n == "trajectory.json"]
-    forced = {f.name for f in p.export(tmp_path / "forced", force=True)}
+    # the export says what it left out, and why: every program format of the cell
+    assert sorted(written.left_out) == sorted(p.cell.export.formats)
+    assert all("a check failed (" + ", ".join(p.failures) + ")" in why for why in written.left_out.values())
+    forced = p.export(tmp_path / "forced", force=True)
+    assert forced.left_out == {}
+    forced = {f.name for f in forced}
     assert [n for n in forced if n.startswith("program")]
     assert "UNVERIFIED" in next((tmp_path / "forced").glob("program.*")).read_text()
 

@@ -271,7 +271,9 @@ def test_a_program_that_cannot_hold_a_pass_fails_its_check_and_the_rest_is_writt
     assert not p.ok and "program.rapid" in p.failures
     assert any("program rapid: rapid: cannot be written: rapid: pass 0 needs more than 5000 steps" in line
                for line in p.summary().splitlines())
-    names = {w.name for w in p.export(tmp_path / "out")}
+    written = p.export(tmp_path / "out")
+    assert written.left_out["rapid"] == f"cannot be written: {pc.error}"
+    names = {w.name for w in written}
     assert {"report.json", "report.html", "view.html", "joints.csv", "toolpath.csv"} <= names
     assert not any(n.startswith("program.") for n in names)
     report = json.loads((tmp_path / "out" / "report.json").read_text())

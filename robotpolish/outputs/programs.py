@@ -165,3 +165,27 @@ def formats_loop_time_cap(motion: Motion) -> tuple[float, str] | None:
     m = motion
     return loop_time_cap(m.cell.export.formats, m.cell_model.robot, m.cell.export.sample_time,
                          int(max((p.loops for p in m.toolpath.passes), default=0)))
+
+
+class Written(list):
+    """The paths an export wrote (a list), and ``left_out``: per program format not written, why."""
+
+    left_out: dict[str, str]
+
+    def __init__(self, paths, left_out: dict[str, str]):
+        super().__init__(paths)
+        self.left_out = dict(left_out)
+
+
+def left_out(programs, formats, *, ok: bool, force: bool, failures) -> dict[str, str]:
+    """Per program format of ``formats`` that an export leaves out, why: one that cannot be written
+    (its program check's error), or every program of a plan that failed a check, not forced."""
+    out = {}
+    for fmt in formats:
+        pc = programs.get(fmt)
+        if pc is not None and pc.error is not None:
+            out[fmt] = f"cannot be written: {pc.error}"
+        elif not (ok or force):
+            out[fmt] = (f"not written: a check failed ({', '.join(failures)}); force=True writes it, "
+                        "marked UNVERIFIED")
+    return out
