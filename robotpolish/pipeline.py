@@ -152,7 +152,7 @@ class Plan:
         command = command or f"robotpolish.plan({str(self.cell.path or self.cell.name)!r}).export(...)"
         paths = write_plan(self, out, executor=self.executor or default_executor(), formats=formats, force=force,
                            command=command, progress=progress, prepared=dict(self.prepared))
-        return Written(paths, left_out(self.programs, formats, ok=self.ok, force=force, failures=self.failures))
+        return Written(paths, left_out(self.programs, formats, failures=self.failures, force=force))
 
     def write_report(self, out) -> Path:
         """Write ``report.html`` and its figures into the folder ``out`` (created if missing)."""

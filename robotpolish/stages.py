@@ -19,7 +19,7 @@ from robotpolish.model.scene import CellModel, build_cell_model
 from robotpolish.outputs.exporters import EXPORTERS
 from robotpolish.outputs.programs import check_formats, check_pass_fits, program_checks
 from robotpolish.outputs.view import geometry_commands
-from robotpolish.outputs.write import PLAN_RESULTS, timed
+from robotpolish.outputs.write import stage_key, timed
 from robotpolish.planning.budget import WorkLimits, check_work
 from robotpolish.planning.motion import Motion, plan_motion
 from robotpolish.planning.search import search_before_failing
@@ -115,8 +115,7 @@ def plan_motion_checked(cell_or_path, *, pattern=None, loop_time=None, executor=
 
 def task_seconds(values: dict) -> dict:
     """The stage_seconds of the plan's task values, each ``(value, seconds)``."""
-    names = {**PLAN_RESULTS, "ideal": "ideal_contact_map", "scene": "scene"}
-    return {names[k]: v[1] for k, v in values.items() if k in names}
+    return {stage_key(k): v[1] for k, v in values.items()}
 
 
 def toolpath_checked(cell: Cell, work_limits: WorkLimits = WorkLimits()):

@@ -122,20 +122,21 @@ def program_info(motion: Motion, command: str, verified: bool | None) -> Program
                                 verified, command)
 
 
-def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, ok: bool, formats=None,
+def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, failures, formats=None,
                    force: bool = False, command: str = "") -> list[Path]:
-    """Write the programs of ``formats`` (default: the cell's ``export.formats``) into ``out``;
-    only when the plan is ``ok`` or ``force`` (then marked UNVERIFIED). Returns the paths."""
-    if not (ok or force):
-        return []
+    """Write the programs of ``formats`` (default: the cell's ``export.formats``) into ``out``:
+    those :func:`left_out` does not leave out (a plan with ``failures`` writes only when forced,
+    marked UNVERIFIED). Returns the paths."""
     out = Path(out)
+    formats = formats or motion.cell.export.formats
+    skipped = left_out(programs, formats, failures=failures, force=force)
     written: list[Path] = []
-    info = program_info(motion, command, ok)
+    info = program_info(motion, command, not failures)
     cell, toolpath = motion.cell, motion.toolpath
-    for fmt in formats or cell.export.formats:
+    for fmt in formats:
         e = EXPORTERS[fmt]
-        if fmt in programs and programs[fmt].error is not None:
-            continue  # cannot be written, forced or not (the summary and report.json say why)
+        if fmt in skipped:
+            continue  # the summary and report.json say why
         if e.source == "toolpath":
             loops = sum(p.loops for p in toolpath.passes)
             written += export_toolpath(fmt, toolpath, cell, replace(info, cycle_time=loops * cell.process.loop_time),
@@ -177,15 +178,16 @@ class Written(list):
         self.left_out = dict(left_out)
 
 
-def left_out(programs, formats, *, ok: bool, force: bool, failures) -> dict[str, str]:
+def left_out(programs, formats, *, failures, force: bool) -> dict[str, str]:
     """Per program format of ``formats`` that an export leaves out, why: one that cannot be written
-    (its program check's error), or every program of a plan that failed a check, not forced."""
+    (its program check's error), or every program of a plan with ``failures`` (the checks that
+    failed), not forced."""
     out = {}
     for fmt in formats:
         pc = programs.get(fmt)
         if pc is not None and pc.error is not None:
             out[fmt] = f"cannot be written: {pc.error}"
-        elif not (ok or force):
+        elif failures and not force:
             out[fmt] = (f"not written: a check failed ({', '.join(failures)}); force=True writes it, "
                         "marked UNVERIFIED")
     return out

@@ -29,9 +29,14 @@ from robotpolish.runtime.executors import Task, run_graph
 
 #: the plan's results and the stage_seconds key of each
 PLAN_RESULTS = {"verification": "checks", "analysis": "analysis", "programs": "program_checks"}
-#: output tasks and the stage_seconds key of each
+#: output tasks (and the values made beside the IK) and the stage_seconds key of each
 OUTPUT_STAGES = {"figures": "figures", "view": "view", "ideal": "ideal_contact_map", "scene": "scene",
                  "csv": "csv_texts"}
+
+
+def stage_key(task: str) -> str:
+    """The stage_seconds key of a task's wall time (its name where it has no other)."""
+    return PLAN_RESULTS.get(task) or OUTPUT_STAGES.get(task, task)
 
 
 def timed(fn: Callable, *args) -> tuple[Any, float]:
@@ -115,7 +120,7 @@ class _Writer:
         if self.progress:
             self.progress(self.n_done, self.total)
         self.values[name] = value
-        self.seconds[PLAN_RESULTS.get(name) or OUTPUT_STAGES.get(name, name)] = seconds
+        self.seconds[stage_key(name)] = seconds
         if name == "csv":
             tp_text, joints_text = value
             (self.tmp / "toolpath.csv").write_text(tp_text)
@@ -138,7 +143,7 @@ class _Writer:
         if self.plan is None or self.programs_written:
             return
         self.programs_written = True
-        self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, ok=self.plan.ok,
+        self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, failures=self.plan.failures,
                                        formats=self.formats, force=self.force, command=self.command)
 
     def finish(self, t0: float, started: float | None = None) -> list[str]:
