@@ -66,6 +66,9 @@ def test_held_back_part_plans_with_every_check(tmp_path, name, d0, stand_off):
         # the ellipse 25 x 4 mm (0.64 mm edge radius): its normal turns past 60 deg within 3 mm over
         # about 3.3 mm of each edge, 6.3 % of its 103.5 mm section
         assert e["share_left_out"] == pytest.approx(0.063, abs=0.004)
+        # the analysis sees both sides (its grid in charts): the tool touches through every pass
+        polishing = sum(s["duration_s"] for s in report["cycle_time"] if s["kind"] == "pass")
+        assert report["metrics"]["contact_time_s"] == pytest.approx(polishing, rel=0.01)
 
 
 def side_step_overs(passes) -> tuple[list[int], np.ndarray]:

@@ -24,9 +24,10 @@ Units: SI (m, s, Pa).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from robotpolish.analysis.densities import MARGIN, cv, max_min
 from robotpolish.analysis.grid import SurfaceGrid, _row_lines, surface_grid
@@ -200,27 +201,24 @@ def _stripe_ratio(p: np.ndarray) -> float:
     return worst
 
 
-def _anchors(motion: ToolMotion, grid: SurfaceGrid):
-    """The polishing samples ``pol``, their TCPs ``P`` [m], axes ``V`` and time steps ``dt`` [s],
-    the grid indices ``(ia, ib)`` of their anchor nodes (the foot of the TCP along the axis) and
-    the axis's components ``(ca, cb)`` along the grid directions (per grid step)."""
+def _anchor_nodes(grid: SurfaceGrid, P: np.ndarray, V: np.ndarray):
+    """The grid indices ``(ia, ib)`` of the anchor nodes of TCPs ``P`` (n, 3) [m] with axes ``V``
+    (the foot of the TCP along the axis) and the axis's components ``(ca, cb)`` along the grid
+    directions (per grid step)."""
     h = grid.spacing
     nb = grid.shape[1]
     Pflat = grid.points.reshape(-1, 3)
-    pol = np.flatnonzero(motion.polishing)
-    P, V, dt = motion.positions[pol], motion.axes[pol], motion.dt[pol]
     node = grid.nearest_nodes(P)
     ia, ib = np.divmod(node, nb)
-    ca = np.einsum("nk,nk->n", V, grid.ta.reshape(-1, 3)[node]) / np.einsum(
-        "nk,nk->n", grid.ta.reshape(-1, 3)[node], grid.ta.reshape(-1, 3)[node])
-    cb = np.einsum("nk,nk->n", V, grid.tb.reshape(-1, 3)[node]) / np.einsum(
-        "nk,nk->n", grid.tb.reshape(-1, 3)[node], grid.tb.reshape(-1, 3)[node])
+    ta, tb = grid.ta.reshape(-1, 3)[node], grid.tb.reshape(-1, 3)[node]
+    ca = np.einsum("nk,nk->n", V, ta) / np.einsum("nk,nk->n", ta, ta)
+    cb = np.einsum("nk,nk->n", V, tb) / np.einsum("nk,nk->n", tb, tb)
     # move the anchor to the foot of the TCP along the axis (z = 0): on a convex part the node
     # nearest to the TCP lies between that foot and the contact, which stays at the carrier point
     z0 = np.einsum("nk,nk->n", Pflat[node] - P, V)
     ia = ia - np.rint(z0 * ca / h).astype(int)
     ib = ib - np.rint(z0 * cb / h).astype(int)
-    return pol, P, V, dt, ia, ib, ca, cb
+    return ia, ib, ca, cb
 
 
 def sliding_speed(motion: ToolMotion, pol: np.ndarray, grid: SurfaceGrid, surface_speed: float) -> np.ndarray:
@@ -342,7 +340,8 @@ def _integrate(grid: SurfaceGrid, fp: Footprint, groups, ca, cb, K: int, acc) ->
         for g, ii, row, zh, rho2h, edge in hits:
             truncated += edge
             _accumulate(acc, ii, np.bincount(row, minlength=len(g)), fp.dt[g], zh, rho2h, fp.r, fp.half, fp.h,
-                        fp.k, fp.force, fp.area, fp.tool_edges, None if fp.speed is None else fp.speed[g])
+                        fp.k, fp.force, fp.area, fp.tool_edges, None if fp.speed is None else fp.speed[g],
+                        None if fp.home is None else fp.home[g])
     return truncated
 
 
@@ -356,7 +355,8 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     ``depth_cap * d0`` (sheared with the axis direction, so no node is counted twice). Vectorised
     over samples in chunks of ``chunk``: on a grid of straight node lines (a plane, a cylinder along
     its axis) the stencil is taken row by row, each row's hits an interval (:func:`_stencil_rows`);
-    elsewhere node by node.
+    elsewhere node by node. A grid in charts (a free-form mesh) is integrated chart by chart
+    (:func:`_charted`).
 
     Args:
         tool: :class:`~robotpolish.cell.spec.ToolSpec` (radius, length, penetration, surface speed).
@@ -364,11 +364,48 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
             the carrier (default: all polishing samples; :func:`analyse` uses :func:`steady_range`).
         R: pattern half amplitude [m], for the steady region across the passes and ``tool_wear_cv``.
     """
+    pol = np.flatnonzero(motion.polishing)
+    P, V, dt = motion.positions[pol], motion.axes[pol], motion.dt[pol]
+    speed = sliding_speed(motion, pol, grid, tool.surface_speed) / max(tool.surface_speed, 1e-300)
+    st = np.ones(len(pol), bool) if steady is None else np.asarray(steady)[pol]
+    if grid.charts:
+        fields_, tool_wear, tool_edges, sums, truncated, steady_ = _charted(grid, P, V, dt, speed, tool, model, chunk,
+                                                                           motion.pass_index[pol], st)
+    else:
+        ia, ib, ca, cb = _anchor_nodes(grid, P, V)
+        fields_, tool_wear, tool_edges, sums, truncated = _fields(grid, (P, V, dt, ia, ib, ca, cb, speed), tool,
+                                                                  model, chunk)
+        ia, ib = np.clip(ia, 0, grid.shape[0] - 1), np.clip(ib, 0, grid.shape[1] - 1)
+        steady_ = _steady_region(grid, fields_[0] * _removal_scale(model, tool), motion.pass_index[pol], st,
+                                 (ia, ib))
+    if truncated:
+        log.warning("contact footprint truncated in %d of %d samples (interference deeper than %.1f d0 "
+                    "or a concave surface); raise ContactModel.depth_cap", truncated, len(pol), model.depth_cap)
+    out = _contact_map(grid, tool, model, pol, fields_, tool_wear / np.diff(tool_edges), tool_edges, sums,
+                       truncated, steady_, R, margin)
+    if len(speed):
+        out.metrics.update({"sliding_speed_min_ratio": float(speed.min()),
+                            "sliding_speed_max_ratio": float(speed.max()),
+                            "sliding_speed_mean_m_s": float(np.sum(speed * dt) / max(np.sum(dt), 1e-300))
+                            * tool.surface_speed})
+    return out
+
+
+def _removal_scale(model: ContactModel, tool) -> float:
+    """The removal depth per ``∫ p s dt`` (``K_p v_s``), 1 without a Preston coefficient."""
+    return model.preston * tool.surface_speed if model.preston is not None else 1.0
+
+
+def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, home=None):
+    """The contact of ``samples`` ``(P, V, dt, ia, ib, ca, cb, speed)`` integrated on ``grid``:
+    ``((removal ∫ p s dt, dwell, contact time) (na, nb), tool wear per bin, bin edges, (force x
+    time, contact time, footprint half-length x time), truncated samples)``. ``home`` (n,) bool: the
+    samples whose tool wear and sums count here (default all; the others add to the node fields only)."""
+    P, V, dt, ia, ib, ca, cb, speed = samples
     r, L, d0 = tool.radius, tool.length, tool.penetration
     k = model.stiffness if model.stiffness is not None else 1.0 / max(d0, 1e-12)  # relative: δ / d0
     h = grid.spacing
     na, nb = grid.shape
-    pol, P, V, dt, ia, ib, ca, cb = _anchors(motion, grid)
     w_cap = np.sqrt(2 * r * model.depth_cap * max(d0, 1e-6))
     K = int(np.ceil(w_cap / h)) + 1
     nz_bins = max(8, round(L / (2 * h)))  # bins of two grid steps: no lattice aliasing
@@ -386,44 +423,75 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     ctime = np.zeros(nap * nbp)
     fdt, cdt, ext = [0.0], [0.0], [0.0]
     acc = (removal, dwell, ctime, tool_wear, fdt, cdt, ext)
-    speed = sliding_speed(motion, pol, grid, tool.surface_speed) / max(tool.surface_speed, 1e-300)
-    fp = Footprint(P, V, dt, ia, ib, pad, nbp, r, L / 2, h, k, model.force, areap, tool_edges, chunk, speed)
+    fp = Footprint(P, V, dt, ia, ib, pad, nbp, r, L / 2, h, k, model.force, areap, tool_edges, chunk, speed, home)
     truncated = _integrate(grid, fp, groups, ca, cb, K, acc)
-    removal_g = removal.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel().reshape(na, nb)
-    ctime_g = ctime.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].ravel().reshape(na, nb)
-    dwell_g = dwell.reshape(nap, nbp)[pad:pad + na, pad:pad + nb].reshape(na, nb)
-    if truncated:
-        log.warning("contact footprint truncated in %d of %d samples (interference deeper than %.1f d0 "
-                    "or a concave surface); raise ContactModel.depth_cap", truncated, len(pol), model.depth_cap)
-    out = _contact_map(grid, motion, tool, model, pol, (ia, ib), (removal_g, dwell_g, ctime_g),
-                       tool_wear / np.diff(tool_edges), tool_edges, (fdt[0], cdt[0], ext[0]), truncated, steady,
-                       R, margin)
-    if len(speed):
-        out.metrics.update({"sliding_speed_min_ratio": float(speed.min()),
-                            "sliding_speed_max_ratio": float(speed.max()),
-                            "sliding_speed_mean_m_s": float(np.sum(speed * dt) / max(np.sum(dt), 1e-300))
-                            * tool.surface_speed})
-    return out
+    inner = (slice(pad, pad + na), slice(pad, pad + nb))
+    fields_ = tuple(x.reshape(nap, nbp)[inner].copy() for x in (removal, dwell, ctime))
+    return fields_, tool_wear, tool_edges, (fdt[0], cdt[0], ext[0]), truncated
 
 
-def _contact_map(grid: SurfaceGrid, motion: ToolMotion, tool, model: ContactModel, pol, anchors, fields_,
-                 tool_wear, tool_edges, sums: tuple[float, float, float], truncated: int, steady, R, margin
-                 ) -> ContactMap:
-    """The :class:`ContactMap` of the integrated fields ``(removal, dwell, contact time)`` (na, nb)
-    and the tool wear ``∫ p dA dt / dz``; ``sums``: force x contact time [N s], contact time [s],
-    footprint half-length x time [m s]."""
+def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady):
+    """:func:`_fields` and :func:`_steady_region` on a grid in charts: each chart integrates every
+    sample whose footprint can reach a node it owns, on its own grid with its margin (which holds
+    such a footprint whole); a node's fields are its owner's; each sample's tool wear and sums count
+    in its *home* chart, the owner of the node nearest its TCP. The steady region is each chart's
+    from its home samples; the across profile the chart's with the largest region; the stripe ratio
+    the lowest."""
+    na, nb = grid.shape
+    fields_ = tuple(np.zeros((na, nb)) for _ in range(3))
+    region, along, across = np.zeros((na, nb), bool), np.full(na, np.nan), np.full(nb, np.nan)
+    rows = np.concatenate([np.full(len(c.grid.a) + 1, i) for i, c in enumerate(grid.charts)])
+    home = rows[grid.nearest_nodes(P) // nb] if len(P) else np.zeros(0, int)
+    reach = float(np.hypot(tool.length / 2, tool.radius)) + 2 * grid.spacing  # a touching TCP is this near
+    tool_wear, sums, truncated, stripes, centres, best = None, np.zeros(3), 0, [], [], -1.0
+    for i, c in enumerate(grid.charts):
+        sub, own = c.grid, c.owned
+        near = cKDTree(sub.points[own]).query(P, distance_upper_bound=reach)[0] < np.inf if own.any() \
+            else np.zeros(len(P), bool)
+        sel = np.flatnonzero(near | (home == i))
+        ia, ib, ca, cb = _anchor_nodes(sub, P[sel], V[sel])
+        f, tw, tool_edges, s, tr = _fields(sub, (P[sel], V[sel], dt[sel], ia, ib, ca, cb, speed[sel]), tool, model,
+                                           chunk, home[sel] == i)
+        tool_wear = tw if tool_wear is None else tool_wear + tw
+        sums += s
+        truncated += tr
+        block = (slice(c.row0, c.row0 + own.shape[0]), slice(0, own.shape[1]))
+        for dst, src in zip(fields_, f):
+            dst[block] = np.where(own, src, 0.0)
+        mine = home[sel] == i
+        if not mine.any():
+            continue
+        owned_grid = replace(sub, valid=own, area=np.where(own, sub.area, 0.0))
+        shape = own.shape
+        rg, ac, sr, al, cn = _steady_region(owned_grid, f[0] * _removal_scale(model, tool), pass_index[sel][mine],
+                                            steady[sel][mine], (np.clip(ia[mine], 0, shape[0] - 1),
+                                                                np.clip(ib[mine], 0, shape[1] - 1)))
+        region[block] = rg
+        along[block[0]] = al
+        area = float(sub.area[rg].sum())
+        if area > best:
+            best, across = area, np.concatenate([ac, np.full(nb - len(ac), np.nan)])
+        stripes.append(sr)
+        centres.extend(cn)
+    stripe = float(np.nanmin(stripes)) if np.isfinite(stripes).any() else float("nan")
+    return fields_, tool_wear, tool_edges, tuple(sums), min(truncated, len(P)), \
+        (region, across, stripe, along, tuple(sorted(centres)))
+
+
+def _contact_map(grid: SurfaceGrid, tool, model: ContactModel, pol, fields_, tool_wear, tool_edges,
+                 sums: tuple[float, float, float], truncated: int, steady_region, R, margin) -> ContactMap:
+    """The :class:`ContactMap` of the integrated fields ``(∫ p s dt, dwell, contact time)`` (na, nb),
+    the tool wear ``∫ p dA dt / dz`` and the steady region (:func:`_steady_region`'s five results);
+    ``sums``: force x contact time [N s], contact time [s], footprint half-length x time [m s]."""
     removal, dwell, ctime = fields_
     fdt, cdt, ext = sums
     r, L = tool.radius, tool.length
     physical = model.physical
-    if model.preston is not None:
-        removal = removal * (model.preston * tool.surface_speed)  # depth [m] (relative without a pressure)
+    removal = removal * _removal_scale(model, tool)  # depth [m] (relative without a pressure)
     tool_physical = physical and model.g_ratio is not None
     if tool_physical:  # removed volume per unit tool length / G, spread round the circumference
         tool_wear = tool_wear * (model.preston * tool.surface_speed / model.g_ratio / (2 * np.pi * r))
-
-    st = np.ones(len(pol), bool) if steady is None else np.asarray(steady)[pol]
-    region, across, stripe, along, centres = _steady_region(grid, removal, motion.pass_index[pol], st, anchors)
+    region, across, stripe, along, centres = steady_region
     foot = ext / cdt if cdt > 0 else 0.0  # mean half-length of the footprint along the axis [m]
     window = _tool_window(tool_edges, tool_wear, R if R is not None else L / 2, foot, margin)
     metrics = _contact_metrics(grid, removal, dwell, region, along, stripe, tool_edges, tool_wear, window, model,

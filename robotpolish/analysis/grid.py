@@ -3,6 +3,9 @@
 :func:`surface_grid` grids the cell's surface (plane, cylinder, sphere cap, mesh) with one step
 along the carrier and across it; on a plane or a cylinder the grid is a lattice whose nearest
 nodes and straight node lines are known in closed form (:class:`_Lattice`, :func:`_row_lines`).
+A height-field mesh is gridded seen from +z; any other mesh (a blade's two sides, a wrap past
+180°) in charts, each a height field seen along its own direction (:mod:`robotpolish.analysis.charts`):
+the grid is the charts' owned nodes stacked row block by row block (:class:`Chart`).
 
 Units: SI (m).
 """
@@ -16,6 +19,8 @@ from typing import cast
 import numpy as np
 from scipy.spatial import cKDTree
 
+from robotpolish.analysis.charts import chart_rays
+from robotpolish.model.freeform import FreeformMesh
 from robotpolish.model.surfaces import Cylinder, Mesh, Plane, Sphere, make_surface
 
 log = logging.getLogger(__name__)
@@ -39,6 +44,9 @@ class SurfaceGrid:
         ta, tb: (na, nb, 3) surface displacement per unit of ``a`` / ``b``, world frame [m/m].
         spacing: grid step [m].
         part: (4, 4) part frame in the world frame.
+        charts: a free-form mesh's :class:`Chart` s (empty otherwise): the grid holds their owned
+            nodes, chart after chart along ``a`` (one row off the surface between two), and ``a``,
+            ``b`` are then only the row and column times the step.
     """
 
     a: np.ndarray
@@ -52,6 +60,7 @@ class SurfaceGrid:
     spacing: float
     part: np.ndarray
     lattice: _Lattice | None = None
+    charts: tuple = ()
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -80,6 +89,21 @@ class SurfaceGrid:
             tree = cKDTree(self.points.reshape(-1, 3)[flat_valid], leafsize=64)
             out[rest] = flat_valid[tree.query(points[rest])[1]]
         return out
+
+
+@dataclass(frozen=True)
+class Chart:
+    """One chart of a free-form mesh's grid (:mod:`robotpolish.analysis.charts`).
+
+    Attributes:
+        grid: the chart with its margin, a :class:`SurfaceGrid` of its own (``valid``: every hit).
+        owned: (na_k, nb_k) bool, the nodes the chart owns (the stacked grid's valid nodes).
+        row0: the chart's first row in the stacked grid (its columns are the first ``nb_k``).
+    """
+
+    grid: SurfaceGrid
+    owned: np.ndarray
+    row0: int
 
 
 @dataclass(frozen=True)
@@ -169,6 +193,8 @@ def surface_grid(cell, spacing: float | None = None, bounds=None, surface=None) 
         n0, n1 = int(np.floor(lo / h + 1e-9)), int(np.ceil(hi / h - 1e-9))
         return np.arange(n0, n1 + 1) * h
 
+    if isinstance(surf, FreeformMesh):
+        return _charted_grid(surf, direction, h, _footprint_reach(tool, h), T)
     if isinstance(surf, Cylinder):
         r = surf.r
         along_x = abs(direction[0]) >= abs(direction[1])
@@ -225,6 +251,39 @@ def surface_grid(cell, spacing: float | None = None, bounds=None, surface=None) 
     elif isinstance(surf, Plane):
         lattice = _Lattice("plane", Rw, tw, float(a[0]), float(b[0]), h, d=d[:2].copy())
     return SurfaceGrid(a, b, P @ Rw.T + tw, N @ Rw.T, area, valid, ta @ Rw.T, tb @ Rw.T, h, T, lattice)
+
+
+def _footprint_reach(tool, h: float, depth_cap: float = 3.0) -> float:
+    """The farthest two nodes of one footprint can be apart [m]: the tool's length along its axis
+    and the contact's width at ``depth_cap`` times the penetration across, plus two steps."""
+    w = np.sqrt(2 * tool.radius * depth_cap * max(tool.penetration, 1e-6))
+    return float(np.hypot(tool.length, 2 * w)) + 2 * h
+
+
+def _charted_grid(surf, direction: np.ndarray, h: float, reach: float, T: np.ndarray) -> SurfaceGrid:
+    """A free-form mesh's grid in charts (:mod:`robotpolish.analysis.charts`), world frame."""
+    Rw, tw = T[:3, :3], T[:3, 3]
+    rays = chart_rays(surf, np.asarray(direction, float), h, reach)
+    nb = max(len(c.b) for c in rays)
+    na = sum(len(c.a) + 1 for c in rays) - 1
+    P = np.full((na, nb, 3), np.nan)
+    N, ta, tb = np.zeros((na, nb, 3)), np.zeros((na, nb, 3)), np.zeros((na, nb, 3))
+    area, valid = np.zeros((na, nb)), np.zeros((na, nb), bool)
+    charts, row = [], 0
+    for c in rays:
+        world = (c.points @ Rw.T + tw, c.normals @ Rw.T, c.ta @ Rw.T, c.tb @ Rw.T)
+        sub = SurfaceGrid(c.a, c.b, world[0], world[1], c.area, c.hit, world[2], world[3], h, T)
+        rows, cols = slice(row, row + len(c.a)), slice(0, len(c.b))
+        own = c.owned
+        P[rows, cols] = np.where(own[..., None], world[0], np.nan)
+        for dst, src in ((N, world[1]), (ta, world[2]), (tb, world[3])):
+            dst[rows, cols] = np.where(own[..., None], src, 0.0)
+        area[rows, cols] = np.where(own, c.area, 0.0)
+        valid[rows, cols] = own
+        charts.append(Chart(sub, own, row))
+        row += len(c.a) + 1
+    log.info("contact grid in %d charts, %d nodes", len(charts), int(valid.sum()))
+    return SurfaceGrid(np.arange(na) * h, np.arange(nb) * h, P, N, area, valid, ta, tb, h, T, None, tuple(charts))
 
 
 def _outline(surf) -> np.ndarray:

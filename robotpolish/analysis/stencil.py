@@ -16,17 +16,19 @@ import numpy as np
 _FAR = 1e6  # [m] the general stencil's coordinates of the nodes off the surface (no interference)
 
 
-def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges, speed=None):
+def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges, speed=None, home=None):
     """Add the contributions of stencil hits (flat padded node ``ii``, axial ``z`` [m], ``ρ²`` [m²]) to
     ``(load = ∫ p s dt, dwell = ∫ p/F s dt, contact time, tool wear = ∫ p dA s dt per bin, force x time and
     contact time per sample)``. The hits come sample after sample: ``counts`` hits of each sample, of
     time step ``dts`` [s] and sliding speed over the spindle's surface speed ``speed`` (``s``, default
-    1; samples without hits have count 0). ``rho2h`` is overwritten."""
+    1; samples without hits have count 0). ``home`` (bool per sample, default all): the samples whose
+    tool wear and sums count (the others add to the nodes' fields only). ``rho2h`` is overwritten."""
     removal, dwell, ctime, tool_wear, fdt, cdt, ext = acc
     if not len(ii):
         return
     some = counts > 0
     counts, dts = counts[some], dts[some]
+    mine = None if home is None else np.asarray(home)[some]
     sdts = dts if speed is None else dts * speed[some]  # sliding-weighted time steps [s]
     # radial interference; the tool's end faces cut the contact line: a node is shared by a
     # linear ramp over one grid step there (not counted whole or not at all)
@@ -57,11 +59,15 @@ def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, to
     all_on = bool(on.all())  # the hits have ρ < r and |z| < L/2 + h/2: δ > 0 but for rounding
     ctime[lo:lo + n] += np.bincount(jj, weights=rd if all_on else np.where(on, rd, 0.0), minlength=n)
     Fs = S * scale
+    if mine is not None:
+        touched = touched & mine
     fdt[0] += float(np.sum(Fs[touched] * dts[touched]))
     cdt[0] += float(np.sum(dts[touched]))
     zlo = np.minimum.reduceat(zh if all_on else np.where(on, zh, np.inf), starts)
     zhi = np.maximum.reduceat(zh if all_on else np.where(on, zh, -np.inf), starts)
     ok = np.isfinite(zlo) & np.isfinite(zhi)
+    if mine is not None:
+        ok &= mine
     ext[0] += float(np.sum(0.5 * (zhi[ok] - zlo[ok]) * dts[ok]))
     nz = len(tool_wear)
     # the tool-wear bin of each hit (uniform bins; hits beyond the end edges go to the end bins)
@@ -71,6 +77,8 @@ def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, to
     np.floor(zb, out=zb)
     np.clip(zb, 0, nz - 1, out=zb)
     w *= area
+    if mine is not None:
+        w *= np.repeat(mine, counts)
     tool_wear += np.bincount(zb.astype(np.intp), weights=w, minlength=nz)
 
 

@@ -51,6 +51,8 @@ class Footprint:
         chunk: samples evaluated at once.
         speed: (m,) sliding speed over the spindle's surface speed [-] (the removal, dwell and tool
             wear weights); None: 1.
+        home: (m,) bool, the samples whose tool wear and sums count (the general stencil, on a
+            chart: :func:`robotpolish.analysis.contact._charted`); None: all.
     """
 
     P: np.ndarray
@@ -69,6 +71,7 @@ class Footprint:
     tool_edges: np.ndarray
     chunk: int
     speed: np.ndarray | None = None
+    home: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,9 @@ footprint's reach across). Tool axis ``V = n × t``, tangent to the surface acro
 Orientation: a closed mesh outward (trimesh's repair makes it so); an open one as the file winds
 it, turned over when its area-weighted mean normal clearly points to ``-z`` (more than a quarter
 of its area; a patch is seen from ``+z`` as the height field is, an open tube keeps its winding).
-``project`` is the exact closest point on the mesh. The analysis grid casts vertical rays and
-keeps the top-most hit, so the contact analysis covers the part seen from ``+z``.
+``project`` is the exact closest point on the mesh. :meth:`raycast` casts vertical rays and keeps
+the top-most hit; the contact analysis grids the mesh in charts instead, each seen along its own
+direction (:mod:`robotpolish.analysis.charts`), so both sides of a blade are analysed.
 """
 
 from __future__ import annotations

@@ -324,7 +324,7 @@ def joint_figures(trajectory, limits: dict, loop_time: float) -> list[Figure]:
 
 def _surface_map(cm, values, label: str, title: str):
     """A map over the contact model's surface grid (``values`` per node, NaN off the part), the
-    steady region outlined in white; axes in mm, part frame."""
+    steady region outlined in white; axes in mm, part frame (a grid in charts: chart after chart)."""
     G, mm = cm.grid, 1e3
     fig, ax = pyplot().subplots(figsize=(8, 5))
     im = ax.pcolormesh(G.a * mm, G.b * mm, values.T, shading="nearest")
@@ -332,7 +332,11 @@ def _surface_map(cm, values, label: str, title: str):
     if cm.region.any():
         ax.contour(G.a * mm, G.b * mm, cm.region.T.astype(float), [0.5], colors="w", linewidths=0.8)
     ax.set_aspect("equal")
-    ax.set(xlabel="along the carrier a, part frame [mm]", ylabel="across the carrier b, part frame [mm]")
+    if G.charts:  # a free-form mesh: its charts side by side, each as seen along its own direction
+        ax.set(xlabel=f"along the carrier in each chart, {len(G.charts)} charts side by side [mm]",
+               ylabel="across the carrier in each chart [mm]")
+    else:
+        ax.set(xlabel="along the carrier a, part frame [mm]", ylabel="across the carrier b, part frame [mm]")
     ax.set_title(title, y=TITLE_Y)
     return fig
 
