@@ -11,8 +11,9 @@ from conftest import write_cell
 
 from robotpolish.analysis.grid import surface_grid
 from robotpolish.cell.parse import load_cell
-from robotpolish.outputs.figure_unwrapped import unwrapped_map
+from robotpolish.outputs.figure_unwrapped import pass_sides, unwrapped_axes, unwrapped_map
 from robotpolish.planning.toolpath import build_toolpath
+from robotpolish.runtime.heavy import pyplot
 
 SMALL = {"carrier.passes": 3, "pattern.samples_per_loop": 24, "export.formats": ["csv"]}
 
@@ -37,6 +38,7 @@ def test_the_wrap_unwrapped_keeps_its_surface_distances(wrap):
     lengths = sorted(geo.carrier.length for geo in toolpath.geometries)
     np.testing.assert_allclose(sorted(um.lengths), lengths, rtol=1e-12)
     assert list(um.index) == [0, 1, 2] and (um.direction == 1).all() and np.allclose(um.start, 0.0, atol=1e-9)
+    assert (um.side == 0).all() and (um.rows == 0).all()  # one side: no strip, the layout as before
     margin, px = cell.pattern.R, um.pixel
     assert um.x[0] - px / 2 == pytest.approx(-margin) and um.y[0] - px / 2 == pytest.approx(-margin)
     assert um.x[-1] + px / 2 == pytest.approx(max(lengths) + margin, abs=px)
@@ -83,3 +85,66 @@ def test_analytic_surfaces_keep_their_map(tmp_path):
     cell = load_cell(write_cell(tmp_path, {**SMALL, "carrier.passes": 2}))  # the plate: a plane
     g = surface_grid(cell)
     assert unwrapped_map(g, np.zeros(g.shape), build_toolpath(cell)) is None
+
+
+def _straight_passes(points, normals, across, length=0.1, n=41):
+    """Samples ``(s, P, t, v, n)`` of straight passes along x through ``points`` (k, 3) [m]."""
+    s = np.linspace(0.0, length, n)
+    t = np.broadcast_to([1.0, 0.0, 0.0], (n, 3))
+    return [(s, np.asarray(p) + s[:, None] * t, t, np.broadcast_to(v, (n, 3)), np.broadcast_to(nz, (n, 3)))
+            for p, nz, v in zip(points, normals, across)]
+
+
+def test_passes_are_on_one_side_when_neighbours_face_the_same_way():
+    """A 200 deg wrap (radius 20 mm, 21 passes 10 deg apart along its axis) is one side, though its
+    outer passes face 160 deg apart; a slab 8 mm thick with passes 6 mm apart on each face is two,
+    in whatever order the passes come; side 1 holds the first pass."""
+    th = np.radians(np.arange(-100.0, 101.0, 10.0))
+    ring = np.stack([np.zeros_like(th), np.sin(th), np.cos(th)], -1)
+    wrap = _straight_passes(0.02 * ring, ring, np.stack([0 * th, np.cos(th), -np.sin(th)], -1))
+    assert np.dot(ring[0], ring[-1]) < -0.9 and list(pass_sides(wrap)) == [0] * 21
+    y = np.array([-6e-3, 0.0, 6e-3])
+    top = _straight_passes(np.stack([0 * y, y, 0 * y + 4e-3], -1), [(0, 0, 1.0)] * 3, [(0, 1.0, 0)] * 3)
+    bottom = _straight_passes(np.stack([0 * y, y[::-1], 0 * y - 4e-3], -1), [(0, 0, -1.0)] * 3, [(0, -1.0, 0)] * 3)
+    assert list(pass_sides(top + bottom)) == [0, 0, 0, 1, 1, 1]
+    mixed = [bottom[0], top[0], bottom[1], top[1], bottom[2], top[2]]
+    assert list(pass_sides(mixed)) == [0, 1, 0, 1, 0, 1]
+
+
+def test_the_two_sided_blade_unwraps_side_above_side(tmp_path):
+    """The blade (8 mm thick) with two passes on each side, 6 mm apart: side 1 (passes 0, 1) at
+    y = 0 and 6 mm, side 2 (passes 2, 3) above it, its passes 6 mm apart too, the bands (each R = 12
+    mm beyond its passes) parted by a white strip one step-over wide; the root at the same x on both
+    sides; a pixel takes only a node facing its side's way (here the grid's n_z: > 0 on side 1, < 0 on
+    side 2, where a grid reaches it)."""
+    cell = load_cell(write_cell(tmp_path, {**SMALL, "carrier.passes": 2}, base="parts/blade.yaml"))
+    toolpath, g = build_toolpath(cell), surface_grid(cell)
+    Rw = g.part[:3, :3]
+    nz = np.where(g.valid, (np.nan_to_num(g.normals) @ Rw)[..., 2], np.nan)
+    um = unwrapped_map(g, nz, toolpath)
+    assert list(um.index) == [0, 1, 2, 3] and list(um.side) == [0, 0, 1, 1]
+    np.testing.assert_allclose(np.diff(um.passes)[[0, 2]], 6e-3, rtol=0.03)  # across: the surface step-over
+    strip = um.passes[2] - um.passes[1] - 2 * 12e-3  # between the bands' edges
+    assert strip == pytest.approx(np.diff(um.passes)[0], rel=1e-9)
+    gap = um.y[um.rows < 0]
+    assert len(gap) >= 6 and np.isnan(um.values[um.rows < 0]).all()
+    assert um.y[um.rows == 0].max() < gap.min() and gap.max() < um.y[um.rows == 1].min()  # never interleaved
+    assert um.y[um.rows == 0].max() == pytest.approx(um.passes[1] + 12e-3, abs=um.pixel)
+    roots = []
+    for geo, x0, d, L in zip(toolpath.geometries, um.start, um.direction, um.lengths):
+        ends = geo.carrier.evaluate(np.array([0.0, L]))[0][:, 0]  # part x at s = 0 and at the end
+        roots.append(x0 + d * L * int(np.argmin(ends)))
+    assert np.ptp(roots) < 1e-3
+    one, two = um.values[um.rows == 0], um.values[um.rows == 1]
+    over = (um.x > 0.0) & (um.x < um.lengths.max())
+    assert np.isfinite(one[:, over]).mean() > 0.9 and (one[np.isfinite(one)] > 0.5).all()
+    assert not (two[np.isfinite(two)] > 0).any()
+    fig, ax = pyplot().subplots()
+    unwrapped_axes(fig, ax, um, "n_z", "blade", 1.0)
+    labels = [t.get_text().strip() for t in ax.texts]
+    assert "side 1: passes 0-1" in labels and "side 2: passes 2-3" in labels
+    assert len(ax.patches) == 1  # the white strip between the bands, in mm
+    (white,) = ax.patches
+    ys = ax.transData.inverted().transform(white.get_transform().transform(white.get_path().vertices))[:, 1]
+    np.testing.assert_allclose([ys.min(), ys.max()], (np.array([gap.min(), gap.max()]) + [-um.pixel / 2, um.pixel / 2]) * 1e3)
+    pyplot().close(fig)

@@ -445,8 +445,9 @@ def analysis_figures(analysis, toolpath=None) -> list[Figure]:
         um = unwrapped_map(cm.grid, values, toolpath) if toolpath is not None else None
         if um is not None:  # a mesh part: over the carrier's coordinates
             fig, ax = plt.subplots(figsize=(8, 5))
-            unwrapped_axes(fig, ax, um, label, f"{name}: removal on the unwrapped surface, {len(um.passes)} passes "
-                           f"(grey: not in the analysis grid)", TITLE_Y)
+            what = (f"{len(um.passes)} passes, {um.side.max() + 1} sides (grey: not in the grid)" if um.side.max()
+                    else f"{len(um.passes)} passes (grey: not in the analysis grid)")
+            unwrapped_axes(fig, ax, um, label, f"{name}: removal on the unwrapped surface, {what}", TITLE_Y)
             save(fig, "removal-unwrapped", "removal map on the unwrapped surface (along: arc length of each pass; "
                  "across: surface distance between passes)", right=0.1)
 
