@@ -146,5 +146,6 @@ def test_the_two_sided_blade_unwraps_side_above_side(tmp_path):
     assert len(ax.patches) == 1  # the white strip between the bands, in mm
     (white,) = ax.patches
     ys = ax.transData.inverted().transform(white.get_transform().transform(white.get_path().vertices))[:, 1]
-    np.testing.assert_allclose([ys.min(), ys.max()], (np.array([gap.min(), gap.max()]) + [-um.pixel / 2, um.pixel / 2]) * 1e3)
+    edges = np.array([gap.min() - um.pixel / 2, gap.max() + um.pixel / 2]) * 1e3
+    np.testing.assert_allclose([ys.min(), ys.max()], edges)
     pyplot().close(fig)
