@@ -3,27 +3,29 @@
 A mesh part's removal map drawn over the part frame's xy plane squeezes a steep wall into a thin
 strip and folds a wrap over itself. The unwrapped map is parameterised by the carrier instead:
 
-- sides: the passes are first grouped into sides, from their geometry alone (no cell key): two
-  passes are on one side when the middle of either is within ``NEIGHBOURS`` (2.5) times the median
-  nearest-pass distance of the other pass (the median over the passes of the distance from a
-  pass's middle to the nearest point of another pass) and the normals there face the same way
-  (positive dot product); a side is a connected set of such neighbours. A wrap's passes are one
-  side however far round it goes (each pass faces as its neighbours do); a blade's two sides are
-  two, its passes a thickness apart facing opposite ways; a pocket's walls, split at its corners,
-  are one side each. Side 1 holds the lowest pass number, and so on.
+- sides: the passes are first grouped into sides, from their geometry alone (no cell key). The
+  nearest-pass distance of a pass is the distance from its middle to the nearest point of any other
+  pass; two passes are neighbours when the middle of either is within ``NEIGHBOURS`` (2.5) times
+  the median (over all passes) nearest-pass distance from the nearest point of the other, and the
+  normals at those two points face the same way (positive dot product); a side is a connected set
+  of neighbours. A wrap's passes are one side however far round it goes (each faces as its
+  neighbours do); a blade's faces are two sides (their passes a thickness apart facing opposite
+  ways); a pocket's walls, split at its corners, are one side each. Side 1 holds the first pass
+  (the lowest number), side 2 the first of the rest, and so on.
 - across (y): within a side, the passes in their order across (along the main direction of their
-  middles, pass numbers up the map), the surface distance across the passes. Pass ``k`` sits at
-  ``c_k``: ``c_0 = 0`` and ``c_{k+1} = c_k +`` the median, over the middle half of pass ``k``, of
-  the distance from its points to the nearest point of pass ``k + 1``, taken as an arc (chord
-  ``|PQ|`` times ``θ / (2 sin(θ/2))``, ``θ`` the angle between the two normals). The surface point
-  ``δ`` across from a pass is on the circle from its carrier point along the tool axis ``V``
-  (tangent to the surface, across the pass) that bends as the normals do across the gap on that
-  side (``θ`` over the arc; the outer gap's beyond the outer passes): exact on a cylinder or a 180°
-  wrap. The sides are stacked up the map, side 1 lowest: each side's band reaches the margin
-  (the larger of the pattern's R and the median gap between neighbouring passes) beyond its outer
-  passes, and a clear strip one median gap wide (white, no pixel of any side) parts two bands, so
-  the outer passes of two sides lie ``2 margin + gap`` apart in y. One side: no strip, the layout
-  as it has always been.
+  middles, pass numbers up the map; a wrap past 180° folds back on this order, not handled), the
+  surface distance across the passes. Pass ``k`` sits at ``c_k``: ``c_0 = 0`` and
+  ``c_{k+1} = c_k +`` the median, over the middle half of pass ``k``, of the distance from its
+  points to the nearest point of pass ``k + 1``, taken as an arc (chord ``|PQ|`` times
+  ``θ / (2 sin(θ/2))``, ``θ`` the angle between the two normals). The surface point ``δ`` across
+  from a pass is on the circle from its carrier point along the tool axis ``V`` (tangent to the
+  surface, across the pass) that bends as the normals do across the gap on that side (``θ`` over
+  the arc; the outer gap's beyond the outer passes): exact on a cylinder or a 180° wrap. The sides
+  are stacked up the map, side 1 lowest: each side's band reaches the margin (the larger of the
+  pattern's R and the median gap between neighbouring passes of a side) beyond its outer passes,
+  and a clear strip one median gap wide (white, no pixel of any side) parts two bands, so the
+  outer passes of two sides lie ``2 margin + gap`` apart in y. One side: no strip, the layout as
+  it has always been.
 - along (x): the arc length along the pass's carrier, each pass turned the way of the one before
   on its side (a serpentine's passes run both ways) and shifted so that the point nearest the
   previous pass's middle lines up with it. A later side is turned the way of side 1 (its first
