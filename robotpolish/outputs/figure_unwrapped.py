@@ -12,8 +12,9 @@ strip and folds a wrap over itself. The unwrapped map is parameterised by the ca
   neighbours do); a blade's faces are two sides (their passes a thickness apart facing opposite
   ways); a pocket's walls, split at its corners, are one side each. Side 1 holds the first pass
   (the lowest number), side 2 the first of the rest, and so on.
-- across (y): within a side, the passes in their order across (along the main direction of their
-  middles, pass numbers up the map; a wrap past 180° folds back on this order, not handled), the
+- across (y): within a side, the passes in their order across (a chain of their middles from the one
+  least along their main direction, each next the nearest not yet taken: :func:`_order_across`;
+  pass numbers up the map), the
   surface distance across the passes. Pass ``k`` sits at ``c_k``: ``c_0 = 0`` and
   ``c_{k+1} = c_k +`` the median, over the middle half of pass ``k``, of the distance from its
   points to the nearest point of pass ``k + 1``, taken as an arc (chord ``|PQ|`` times
@@ -120,13 +121,22 @@ def pass_sides(samples) -> np.ndarray:
 
 
 def _order_across(samples, index: np.ndarray) -> np.ndarray:
-    """The positions of one side's passes in their order across: along the main direction of their
-    middles, pass numbers up the map."""
+    """The positions of one side's passes in their order across, pass numbers up the map: a chain of
+    their middles from the one least along their main direction, each next the nearest middle not
+    yet taken (the order along that direction where the middles lie on a line; a wrap past 180°,
+    whose middles fold back along it, is followed round)."""
     order = np.arange(len(samples))
     if len(samples) > 1:
         mids = np.array([s[1][len(s[0]) // 2] for s in samples])
         axis = np.linalg.svd(mids - mids.mean(0))[2][0]
-        order = np.argsort(mids @ axis, kind="stable")
+        chain = [int(np.argsort(mids @ axis, kind="stable")[0])]
+        left = np.ones(len(mids), bool)
+        left[chain[0]] = False
+        while left.any():
+            d = np.linalg.norm(mids - mids[chain[-1]], axis=1)
+            chain.append(int(np.flatnonzero(left)[np.argmin(d[left])]))
+            left[chain[-1]] = False
+        order = np.array(chain)
     return order[::-1] if index[order[0]] > index[order[-1]] else order
 
 
