@@ -22,7 +22,7 @@ from robotpolish.analysis import (
     pattern_coordinates,
     surface_grid,
 )
-from robotpolish.analysis.contact import _stripe_ratio
+from robotpolish.analysis.region import stripe_ratio
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import SurfaceSpec
 from robotpolish.outputs.figures import analysis_figures, compare_figure
@@ -333,9 +333,9 @@ def test_triangular_covering_condition_is_named_with_the_nearest_feed(knee_analy
 def test_stripe_ratio_sees_dips_not_band_edges():
     x = np.linspace(-1, 1, 201)
     band = 1 - 0.3 * x**2  # many close passes: falls towards the edges, no stripe
-    assert _stripe_ratio(band) == 1.0
+    assert stripe_ratio(band) == 1.0
     stripes = 1 - 0.3 * (np.cos(3 * np.pi * x) > 0.9)  # dips between passes
-    assert _stripe_ratio(stripes) == pytest.approx(0.7)
+    assert stripe_ratio(stripes) == pytest.approx(0.7)
 
 
 def test_run_in_and_run_out_of_the_passes(knee_analyses):

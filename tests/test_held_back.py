@@ -57,6 +57,8 @@ def test_held_back_part_plans_with_every_check(tmp_path, name, d0, stand_off):
     if name == "pocket":  # two heights round four walls, stopped short of the corners
         assert report["cell"]["passes"] == 8
         assert report["checks"]["collision"]["details"]["min_distance_m"] > 1e-3
+        # each wall its own steady region (pass groups): the removal figures are taken over them
+        assert 0.0 < report["metrics"]["removal_cv"] < 0.3 and report["metrics"]["region_area_m2"] > 1e-4
     if name == "blade":  # both sides, each its own passes, 6 mm apart on the surface; the edges left out
         counts, so = side_step_overs([r for r, _ in raw_carriers(parsed, make_surface(parsed.workpiece.surface))])
         assert counts == [2, 2] and report["cell"]["passes"] == 4

@@ -32,6 +32,7 @@ from scipy.spatial import cKDTree
 from robotpolish.analysis.densities import MARGIN, cv, max_min
 from robotpolish.analysis.grid import SurfaceGrid, _row_lines, surface_grid
 from robotpolish.analysis.motion import ToolMotion
+from robotpolish.analysis.region import steady_regions
 from robotpolish.analysis.stencil import _FAR, _accumulate, _stencil_nodes
 from robotpolish.analysis.stencil_rows import Footprint, RowStencil, _stencil_rows
 
@@ -105,7 +106,7 @@ class ContactMap:
         metrics: over the steady region: ``removal_cv``, ``removal_max_min``, ``removal_along_cv``
             (CV of the along-carrier profile: covering with the footprint), ``removal_share_90``
             (area share reaching 90 % of the mean removal), ``stripe_ratio`` (deepest dip of the
-            across profile over its flanks, :func:`_stripe_ratio`), ``dwell_max_s_per_mm2``;
+            across profile over its flanks, :func:`stripe_ratio`), ``dwell_max_s_per_mm2``;
             ``contact_time_s`` (polishing time with the tool touching); with a force or stiffness
             ``normal_force_mean_n``; physical: ``removal_mean_um``, ``removal_max_um``,
             ``removal_volume_mm3``, else ``removal_max_relative`` (max / mean); ``tool_wear_cv``,
@@ -129,76 +130,6 @@ class ContactMap:
     physical: bool = False
     tool_wear_physical: bool = False
     metrics: dict = field(default_factory=dict)
-
-
-def _steady_region(grid, removal, pass_index, steady, anchors):
-    """The steady polished region and the across-carrier removal profile.
-
-    Along the carrier: the range of the steady contact centres of each pass (``steady`` marks the
-    samples in :func:`steady_range`, whose removal has the contributions of all loops). Across:
-    between the outermost pass centres (their mean contact centres), so that the outer edges of the
-    polished band are left out; a single pass: where its across profile is at least half its maximum.
-    Returns ``(region (na, nb) bool, across (nb,) profile, stripe ratio, along (na,) profile,
-    pass centres)``; the stripe ratio is the deepest dip of the profile between the outermost pass
-    centres over its flanks; the along profile is the removal averaged over the band's columns, on the
-    rows every pass covers steadily (NaN elsewhere).
-    """
-    ia, ib = anchors
-    na, nb = grid.shape
-    boxes, centres = [], []
-    for index in np.unique(pass_index):
-        sel = steady & (pass_index == index)
-        if not sel.any():
-            continue
-        amin, amax = grid.a[ia[sel]].min(), grid.a[ia[sel]].max()
-        if amax > amin:
-            boxes.append((amin, amax))
-            centres.append(float(np.mean(grid.b[ib[sel]])))
-    region = np.zeros((na, nb), bool)
-    across = np.full(nb, np.nan)
-    along = np.full(na, np.nan)
-    if not boxes:
-        return region, across, float("nan"), along, ()
-    alo, ahi = max(bx[0] for bx in boxes), min(bx[1] for bx in boxes)
-    rows = (grid.a >= alo) & (grid.a <= ahi)
-    if not rows.any():
-        return region, across, float("nan"), along, tuple(sorted(centres))
-    vr = grid.valid[rows]
-    cnt = vr.sum(axis=0)
-    prof = np.where(cnt > 0, np.where(vr, removal[rows], 0.0).sum(axis=0) / np.maximum(cnt, 1), np.nan)
-    order = np.argsort(centres)
-    c = np.asarray(centres)[order]
-    if len(c) > 1:
-        blo, bhi = c[0], c[-1]
-    else:
-        good = np.flatnonzero(np.nan_to_num(prof) >= 0.5 * np.nanmax(prof))
-        blo, bhi = grid.b[good[0]], grid.b[good[-1]]
-    for (amin, amax) in boxes:
-        region |= (grid.a[:, None] >= amin) & (grid.a[:, None] <= amax) & (grid.b[None, :] >= blo) & (
-            grid.b[None, :] <= bhi)
-    region &= grid.valid
-    cols = (grid.b >= blo) & (grid.b <= bhi)
-    across = np.where(cols, prof, np.nan)
-    p = prof[cols & np.isfinite(prof)]
-    vc = grid.valid[:, cols]
-    n_c = vc.sum(axis=1)
-    al = np.where(vc, removal[:, cols], 0.0).sum(axis=1) / np.maximum(n_c, 1)
-    along = np.where(rows & (n_c > 0), al, np.nan)
-    return region, across, _stripe_ratio(p), along, tuple(float(x) for x in c)
-
-
-def _stripe_ratio(p: np.ndarray) -> float:
-    """Depth of the deepest dip of an across-carrier removal profile: each local minimum over the
-    mean of the highest points on either side of it (1 = no dip). A profile that only falls towards
-    the edges of the band (many close passes) has no dip and gives 1."""
-    if len(p) < 3 or not np.any(p > 0):
-        return float("nan")
-    worst = 1.0
-    for i in range(1, len(p) - 1):
-        if p[i] <= p[i - 1] and p[i] < p[i + 1] or p[i] < p[i - 1] and p[i] <= p[i + 1]:
-            left, right = p[:i].max(), p[i + 1:].max()
-            worst = min(worst, float(p[i] / (0.5 * (left + right))))
-    return worst
 
 
 def _anchor_nodes(grid: SurfaceGrid, P: np.ndarray, V: np.ndarray):
@@ -370,14 +301,14 @@ def contact_map(motion: ToolMotion, grid: SurfaceGrid, tool, model: ContactModel
     st = np.ones(len(pol), bool) if steady is None else np.asarray(steady)[pol]
     if grid.charts:
         fields_, tool_wear, tool_edges, sums, truncated, steady_ = _charted(grid, P, V, dt, speed, tool, model, chunk,
-                                                                           motion.pass_index[pol], st)
+                                                                           motion.pass_index[pol], st, R)
     else:
         ia, ib, ca, cb = _anchor_nodes(grid, P, V)
         fields_, tool_wear, tool_edges, sums, truncated = _fields(grid, (P, V, dt, ia, ib, ca, cb, speed), tool,
                                                                   model, chunk)
         ia, ib = np.clip(ia, 0, grid.shape[0] - 1), np.clip(ib, 0, grid.shape[1] - 1)
-        steady_ = _steady_region(grid, fields_[0] * _removal_scale(model, tool), motion.pass_index[pol], st,
-                                 (ia, ib))
+        steady_ = steady_regions(grid, fields_[0] * _removal_scale(model, tool), motion.pass_index[pol], st,
+                                  (ia, ib), R)
     if truncated:
         log.warning("contact footprint truncated in %d of %d samples (interference deeper than %.1f d0 "
                     "or a concave surface); raise ContactModel.depth_cap", truncated, len(pol), model.depth_cap)
@@ -430,8 +361,9 @@ def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, h
     return fields_, tool_wear, tool_edges, (fdt[0], cdt[0], ext[0]), truncated
 
 
-def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady):
-    """:func:`_fields` and :func:`_steady_region` on a grid in charts: each chart integrates every
+def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady,
+             R: float | None):
+    """:func:`_fields` and :func:`steady_region` on a grid in charts: each chart integrates every
     sample whose footprint can reach a node it owns, on its own grid with its margin (which holds
     such a footprint whole); a node's fields are its owner's; each sample's tool wear and sums count
     in its *home* chart, the owner of the node nearest its TCP. The steady region is each chart's
@@ -463,9 +395,9 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
             continue
         owned_grid = replace(sub, valid=own, area=np.where(own, sub.area, 0.0))
         shape = own.shape
-        rg, ac, sr, al, cn = _steady_region(owned_grid, f[0] * _removal_scale(model, tool), pass_index[sel][mine],
-                                            steady[sel][mine], (np.clip(ia[mine], 0, shape[0] - 1),
-                                                                np.clip(ib[mine], 0, shape[1] - 1)))
+        rg, ac, sr, al, cn = steady_regions(owned_grid, f[0] * _removal_scale(model, tool), pass_index[sel][mine],
+                                             steady[sel][mine], (np.clip(ia[mine], 0, shape[0] - 1),
+                                                                 np.clip(ib[mine], 0, shape[1] - 1)), R)
         region[block] = rg
         along[block[0]] = al
         area = float(sub.area[rg].sum())
@@ -481,7 +413,7 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
 def _contact_map(grid: SurfaceGrid, tool, model: ContactModel, pol, fields_, tool_wear, tool_edges,
                  sums: tuple[float, float, float], truncated: int, steady_region, R, margin) -> ContactMap:
     """The :class:`ContactMap` of the integrated fields ``(∫ p s dt, dwell, contact time)`` (na, nb),
-    the tool wear ``∫ p dA dt / dz`` and the steady region (:func:`_steady_region`'s five results);
+    the tool wear ``∫ p dA dt / dz`` and the steady region (:func:`steady_region`'s five results);
     ``sums``: force x contact time [N s], contact time [s], footprint half-length x time [m s]."""
     removal, dwell, ctime = fields_
     fdt, cdt, ext = sums

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from robotpolish.analysis.contact import ContactMap, ContactModel, SurfaceGrid, _stripe_ratio, contact_map, surface_grid
+from robotpolish.analysis.contact import ContactMap, ContactModel, SurfaceGrid, contact_map, surface_grid
 from robotpolish.analysis.densities import (
     COVER_BINS_PER_FEED,
     IDEAL_TOLERANCE,
@@ -24,6 +24,7 @@ from robotpolish.analysis.densities import (
 )
 from robotpolish.analysis.form import ToolForm, covering_condition, point_contact_note, tool_form
 from robotpolish.analysis.motion import PatternCoordinates, ToolMotion, pattern_coordinates
+from robotpolish.analysis.region import stripe_ratio
 from robotpolish.analysis.tracking import commanded_errors
 from robotpolish.planning.patterns import pattern_uv
 from robotpolish.planning.toolpath import pass_geometries
@@ -326,7 +327,7 @@ def _stripe_ratio_of(profile: np.ndarray, step: float, h: float, n: int) -> floa
     for j in range(n):
         tot[j * k:j * k + m] += profile
     c = m // 2  # the pass centre in its own profile
-    return _stripe_ratio(tot[c:c + (n - 1) * k + 1])
+    return stripe_ratio(tot[c:c + (n - 1) * k + 1])
 
 
 def advise(analysis: Analysis, cell, timing: dict | None = None, corner=None,
