@@ -137,8 +137,9 @@ def chart_rays(surf, carrier: np.ndarray, h: float, reach: float) -> list[ChartR
         own = np.flatnonzero(owner == k)
         if not len(own):
             continue
-        near = cKDTree(centres[own]).query(centres, distance_upper_bound=reach)[0] < np.inf
-        faces = np.flatnonzero(near & (normals @ n > np.cos(MARGIN_FACING)) | (owner == k))
+        facing = np.flatnonzero((owner != k) & (normals @ n > np.cos(MARGIN_FACING)))  # the margin's candidates
+        near = cKDTree(centres[own]).query(centres[facing], distance_upper_bound=reach)[0] < np.inf
+        faces = np.sort(np.concatenate([own, facing[near]]))
         out.append(_rays(surf, V, F, faces, owner[faces] == k, n, _chart_frame(n, carrier), h))
     return out
 
