@@ -175,7 +175,8 @@ def surface_grid(cell, spacing: float | None = None, bounds=None, surface=None) 
     Args:
         spacing: grid step [m]; default ``min(1 mm, sqrt(2 r d0) / 3)`` (three nodes per nominal
             contact half-width on a flat part).
-        bounds: optional ``(a_min, a_max, b_min, b_max)`` [m] to grid only part of the surface.
+        bounds: optional ``(a_min, a_max, b_min, b_max)`` [m] to grid only part of the surface (not
+            taken by a mesh in charts: its charts have coordinates of their own).
         surface: the surface object (default: made from the cell).
     """
     tool = cell.tool
