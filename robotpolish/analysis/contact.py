@@ -364,7 +364,7 @@ def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, h
 def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady,
              R: float | None):
     """:func:`_fields` and :func:`steady_region` on a grid in charts: each chart integrates every
-    sample whose footprint can reach a node it owns, on its own grid with its margin (which holds
+    sample whose tool can reach a node it owns, on its own grid with its margin (which holds
     such a footprint whole); a node's fields are its owner's; each sample's tool wear and sums count
     in its *home* chart, the owner of the node nearest its TCP. The steady region is each chart's
     from its home samples; the across profile the chart's with the largest region; the stripe ratio
@@ -374,12 +374,16 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
     region, along, across = np.zeros((na, nb), bool), np.full(na, np.nan), np.full(nb, np.nan)
     rows = np.concatenate([np.full(len(c.grid.a) + 1, i) for i, c in enumerate(grid.charts)])
     home = rows[grid.nearest_nodes(P) // nb] if len(P) else np.zeros(0, int)
-    reach = float(np.hypot(tool.length / 2, tool.radius)) + 2 * grid.spacing  # a touching TCP is this near
+    # the tool's cylinder lies within hypot(r, L/8) of one of five points along its axis, L/4 apart
+    probes = (P[:, None, :] + np.linspace(-tool.length / 2, tool.length / 2, 5)[None, :, None] * V[:, None, :])
+    reach = float(np.hypot(tool.radius, tool.length / 8)) + 2 * grid.spacing
     tool_wear, sums, truncated, stripes, centres, best = None, np.zeros(3), 0, [], [], -1.0
     for i, c in enumerate(grid.charts):
         sub, own = c.grid, c.owned
-        near = cKDTree(sub.points[own]).query(P, distance_upper_bound=reach)[0] < np.inf if own.any() \
-            else np.zeros(len(P), bool)
+        near = np.zeros(len(P), bool)
+        if own.any() and len(P):  # a sample that may touch a node the chart owns
+            d = cKDTree(sub.points[own]).query(probes.reshape(-1, 3), distance_upper_bound=reach)[0]
+            near = (d < np.inf).reshape(len(P), -1).any(axis=1)
         sel = np.flatnonzero(near | (home == i))
         ia, ib, ca, cb = _anchor_nodes(sub, P[sel], V[sel])
         f, tw, tool_edges, s, tr = _fields(sub, (P[sel], V[sel], dt[sel], ia, ib, ca, cb, speed[sel]), tool, model,
