@@ -105,3 +105,28 @@ def test_contact_across_the_charts_as_on_the_analytic_wrap(wraps):
     rel = np.abs(rm[on] - ra[on]) / ra[on]
     assert on.sum() > 2000
     assert np.median(rel) < 0.015 and rel.max() < 0.04
+
+
+def test_charted_contact_equals_the_brute_force_accumulation(wraps):
+    """Every sample against every node the charts own (tests/test_contact_speed.py's reference). The
+    removal under position control and the contact time are a node's own, wherever its footprint was
+    integrated: within 1e-9 of their maxima. The dwell and the tool wear are scaled by each
+    footprint's ``∫ δ dA``, which a chart sums over its own nodes and its margin's, the reference
+    over the owners' nodes: two quadratures of a footprint about 36 nodes large, up to 7 % apart
+    where it crosses a border, so within 8 % of their maxima, and the dwell's median within 0.1 %
+    where it is over half its maximum."""
+    from test_contact_speed import _brute_force
+
+    cell = wraps[1]
+    grid = surface_grid(cell)
+    motion = ideal_motion(cell)
+    model = ContactModel.from_cell(cell)
+    cm = contact_map(motion, grid, cell.tool, model)
+    removal, dwell, ctime, wear, force_time, contact_time = _brute_force(motion, grid, cell.tool, model)
+    assert np.abs(cm.removal - removal).max() <= 1e-9 * removal.max()
+    assert np.abs(cm.contact_time - ctime).max() <= 1e-9 * ctime.max()
+    assert np.abs(cm.dwell - dwell).max() <= 0.08 * dwell.max()
+    assert np.median(np.abs(cm.dwell - dwell)[dwell > 0.5 * dwell.max()]) <= 1e-3 * dwell.max()
+    assert np.abs(cm.tool_wear - wear).max() <= 0.08 * wear.max()
+    assert np.sum(cm.tool_wear) == pytest.approx(np.sum(wear), rel=0.01)
+    assert cm.metrics["contact_time_s"] == pytest.approx(contact_time, rel=1e-9)

@@ -272,7 +272,8 @@ def _integrate(grid: SurfaceGrid, fp: Footprint, groups, ca, cb, K: int, acc) ->
             truncated += edge
             _accumulate(acc, ii, np.bincount(row, minlength=len(g)), fp.dt[g], zh, rho2h, fp.r, fp.half, fp.h,
                         fp.k, fp.force, fp.area, fp.tool_edges, None if fp.speed is None else fp.speed[g],
-                        None if fp.home is None else fp.home[g])
+                        None if fp.home is None else fp.home[g], None if fp.norm is None else fp.norm[g],
+                        None if fp.norm_kept is None else (fp.norm_kept[0], fp.norm_kept[1][g]))
     return truncated
 
 
@@ -327,11 +328,13 @@ def _removal_scale(model: ContactModel, tool) -> float:
     return model.preston * tool.surface_speed if model.preston is not None else 1.0
 
 
-def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, home=None):
+def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, home=None, norms=(None, None)):
     """The contact of ``samples`` ``(P, V, dt, ia, ib, ca, cb, speed)`` integrated on ``grid``:
     ``((removal ∫ p s dt, dwell, contact time) (na, nb), tool wear per bin, bin edges, (force x
     time, contact time, footprint half-length x time), truncated samples)``. ``home`` (n,) bool: the
-    samples whose tool wear and sums count here (default all; the others add to the node fields only)."""
+    samples whose tool wear and sums count here (default all; the others add to the node fields only).
+    ``norms``: ``(given, kept)``: each sample's ``∫ δ dA`` to use (n,) [m³] (NaN: its own here), and
+    ``(array, index)`` to keep the ones found here in ``array[index]`` (:func:`_charted`)."""
     P, V, dt, ia, ib, ca, cb, speed = samples
     r, L, d0 = tool.radius, tool.length, tool.penetration
     k = model.stiffness if model.stiffness is not None else 1.0 / max(d0, 1e-12)  # relative: δ / d0
@@ -354,54 +357,86 @@ def _fields(grid: SurfaceGrid, samples, tool, model: ContactModel, chunk: int, h
     ctime = np.zeros(nap * nbp)
     fdt, cdt, ext = [0.0], [0.0], [0.0]
     acc = (removal, dwell, ctime, tool_wear, fdt, cdt, ext)
-    fp = Footprint(P, V, dt, ia, ib, pad, nbp, r, L / 2, h, k, model.force, areap, tool_edges, chunk, speed, home)
+    fp = Footprint(P, V, dt, ia, ib, pad, nbp, r, L / 2, h, k, model.force, areap, tool_edges, chunk, speed, home,
+                   *norms)
     truncated = _integrate(grid, fp, groups, ca, cb, K, acc)
     inner = (slice(pad, pad + na), slice(pad, pad + nb))
     fields_ = tuple(x.reshape(nap, nbp)[inner].copy() for x in (removal, dwell, ctime))
     return fields_, tool_wear, tool_edges, (fdt[0], cdt[0], ext[0]), truncated
 
 
-def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady,
-             R: float | None):
-    """:func:`_fields` and :func:`steady_region` on a grid in charts: each chart integrates every
-    sample whose tool can reach a node it owns, on its own grid with its margin (which holds
-    such a footprint whole); a node's fields are its owner's; each sample's tool wear and sums count
-    in its *home* chart, the owner of the node nearest its TCP. The steady region is each chart's
-    from its home samples; the across profile the chart's with the largest region; the stripe ratio
-    the lowest."""
-    na, nb = grid.shape
-    fields_ = tuple(np.zeros((na, nb)) for _ in range(3))
-    region, along, across = np.zeros((na, nb), bool), np.full(na, np.nan), np.full(nb, np.nan)
+def _chart_samples(grid: SurfaceGrid, P, V, tool) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Each sample's home chart (the owner of the node nearest its TCP) and, per chart, the samples
+    whose tool cylinder can reach a node it owns: it lies within ``hypot(r, L/8)`` of one of five
+    points along its axis, ``L/4`` apart."""
+    nb = grid.shape[1]
     rows = np.concatenate([np.full(len(c.grid.a) + 1, i) for i, c in enumerate(grid.charts)])
     home = rows[grid.nearest_nodes(P) // nb] if len(P) else np.zeros(0, int)
-    # the tool's cylinder lies within hypot(r, L/8) of one of five points along its axis, L/4 apart
     probes = (P[:, None, :] + np.linspace(-tool.length / 2, tool.length / 2, 5)[None, :, None] * V[:, None, :])
     reach = float(np.hypot(tool.radius, tool.length / 8)) + 2 * grid.spacing
-    tool_wear, sums, truncated, stripes, centres, best = None, np.zeros(3), 0, [], [], -1.0
+    near = []
+    for c in grid.charts:
+        hit = np.zeros(len(P), bool)
+        if c.owned.any() and len(P):
+            d = cKDTree(c.grid.points[c.owned]).query(probes.reshape(-1, 3), distance_upper_bound=reach)[0]
+            hit = (d < np.inf).reshape(len(P), -1).any(axis=1)
+        near.append(hit)
+    return home, near
+
+
+def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chunk: int, pass_index, steady,
+             R: float | None):
+    """:func:`_fields` and :func:`steady_region` on a grid in charts (:func:`_chart_samples`).
+
+    First each chart integrates its home samples on its own grid with its margin (which holds their
+    footprints whole): their tool wear and sums count there, and their ``∫ δ dA`` is kept. Then each
+    chart integrates the other samples that can reach a node it owns, with that ``∫ δ dA`` (so a
+    force or the dwell is scaled by the whole footprint, not the part a chart sees). A node's fields
+    are its owner's. The steady region is each chart's from its home samples; the across profile the
+    chart's with the largest region; the stripe ratio the lowest."""
+    na, nb = grid.shape
+    fields_ = tuple(np.zeros((na, nb)) for _ in range(3))
+    home, near = _chart_samples(grid, P, V, tool)
+    norm = np.full(len(P), np.nan)  # each sample's ∫ δ dA [m³] in its home chart
+    sums, truncated, tool_wear, tool_edges = np.zeros(3), 0, None, None
+    parts = []
     for i, c in enumerate(grid.charts):
-        sub, own = c.grid, c.owned
-        near = np.zeros(len(P), bool)
-        if own.any() and len(P):  # a sample that may touch a node the chart owns
-            d = cKDTree(sub.points[own]).query(probes.reshape(-1, 3), distance_upper_bound=reach)[0]
-            near = (d < np.inf).reshape(len(P), -1).any(axis=1)
-        sel = np.flatnonzero(near | (home == i))
-        ia, ib, ca, cb = _anchor_nodes(sub, P[sel], V[sel])
-        f, tw, tool_edges, s, tr = _fields(sub, (P[sel], V[sel], dt[sel], ia, ib, ca, cb, speed[sel]), tool, model,
-                                           chunk, home[sel] == i)
-        tool_wear = tw if tool_wear is None else tool_wear + tw
-        sums += s
-        truncated += tr
-        block = (slice(c.row0, c.row0 + own.shape[0]), slice(0, own.shape[1]))
+        for first in (True, False):
+            sel = np.flatnonzero(home == i) if first else np.flatnonzero(near[i] & (home != i))
+            ia, ib, ca, cb = _anchor_nodes(c.grid, P[sel], V[sel])
+            f, tw, tool_edges, s, tr = _fields(c.grid, (P[sel], V[sel], dt[sel], ia, ib, ca, cb, speed[sel]), tool,
+                                               model, chunk, np.full(len(sel), first),
+                                               (None, (norm, sel)) if first else (norm[sel], None))
+            if first:
+                tool_wear = tw if tool_wear is None else tool_wear + tw
+                sums += s
+                truncated += tr
+                parts.append((c, sel, ia, ib, f))
+            else:
+                parts[-1] = (*parts[-1][:4], tuple(a + b for a, b in zip(parts[-1][4], f)))
+    steady_ = _charted_region(grid, parts, pass_index, steady, model, tool, R)
+    for c, _, _, _, f in parts:
+        block = (slice(c.row0, c.row0 + c.owned.shape[0]), slice(0, c.owned.shape[1]))
         for dst, src in zip(fields_, f):
-            dst[block] = np.where(own, src, 0.0)
-        mine = home[sel] == i
-        if not mine.any():
+            dst[block] = np.where(c.owned, src, 0.0)
+    return fields_, tool_wear, tool_edges, tuple(sums), min(truncated, len(P)), steady_
+
+
+def _charted_region(grid: SurfaceGrid, parts, pass_index, steady, model: ContactModel, tool, R):
+    """The steady region of a grid in charts from each chart's home samples (``parts``: per chart
+    ``(chart, home samples, their anchors ia, ib, fields)``; see :func:`_charted`)."""
+    na, nb = grid.shape
+    region, along, across = np.zeros((na, nb), bool), np.full(na, np.nan), np.full(nb, np.nan)
+    stripes, centres, best = [], [], -1.0
+    for c, sel, ia, ib, f in parts:
+        if not len(sel):
             continue
+        own, sub = c.owned, c.grid
+        block = (slice(c.row0, c.row0 + own.shape[0]), slice(0, own.shape[1]))
         owned_grid = replace(sub, valid=own, area=np.where(own, sub.area, 0.0))
-        shape = own.shape
-        rg, ac, sr, al, cn = steady_regions(owned_grid, f[0] * _removal_scale(model, tool), pass_index[sel][mine],
-                                             steady[sel][mine], (np.clip(ia[mine], 0, shape[0] - 1),
-                                                                 np.clip(ib[mine], 0, shape[1] - 1)), R)
+        anchors = (np.clip(ia, 0, own.shape[0] - 1), np.clip(ib, 0, own.shape[1] - 1))
+        rg, ac, sr, al, cn = steady_regions(owned_grid, f[0] * _removal_scale(model, tool), pass_index[sel],
+                                            steady[sel], anchors, R)
         region[block] = rg
         along[block[0]] = al
         area = float(sub.area[rg].sum())
@@ -410,8 +445,7 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
         stripes.append(sr)
         centres.extend(cn)
     stripe = float(np.nanmin(stripes)) if np.isfinite(stripes).any() else float("nan")
-    return fields_, tool_wear, tool_edges, tuple(sums), min(truncated, len(P)), \
-        (region, across, stripe, along, tuple(sorted(centres)))
+    return region, across, stripe, along, tuple(sorted(centres))
 
 
 def _contact_map(grid: SurfaceGrid, tool, model: ContactModel, pol, fields_, tool_wear, tool_edges,

@@ -16,13 +16,17 @@ import numpy as np
 _FAR = 1e6  # [m] the general stencil's coordinates of the nodes off the surface (no interference)
 
 
-def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges, speed=None, home=None):
+def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, tool_edges, speed=None, home=None,
+                norm=None, kept=None):
     """Add the contributions of stencil hits (flat padded node ``ii``, axial ``z`` [m], ``ρ²`` [m²]) to
     ``(load = ∫ p s dt, dwell = ∫ p/F s dt, contact time, tool wear = ∫ p dA s dt per bin, force x time and
     contact time per sample)``. The hits come sample after sample: ``counts`` hits of each sample, of
     time step ``dts`` [s] and sliding speed over the spindle's surface speed ``speed`` (``s``, default
     1; samples without hits have count 0). ``home`` (bool per sample, default all): the samples whose
-    tool wear and sums count (the others add to the nodes' fields only). ``rho2h`` is overwritten."""
+    tool wear and sums count (the others add to the nodes' fields only). ``norm`` (per sample, default
+    none): the ``∫ δ dA`` [m³] to scale by where it is finite and positive (a footprint seen whole
+    elsewhere); ``kept``: ``(array, index per sample)``, where each sample's own ``∫ δ dA`` is kept.
+    ``rho2h`` is overwritten."""
     removal, dwell, ctime, tool_wear, fdt, cdt, ext = acc
     if not len(ii):
         return
@@ -42,6 +46,11 @@ def _accumulate(acc, ii, counts, dts, zh, rho2h, r, half, h, k, force, areap, to
     area = areap if np.isscalar(areap) else areap[ii]
     starts = np.cumsum(counts) - counts  # each sample's first hit
     S = np.add.reduceat(delta * area, starts)  # ∫ δ dA per sample [m³]
+    if kept is not None:
+        kept[0][kept[1][some]] = S
+    if norm is not None:
+        given = np.asarray(norm)[some]
+        S = np.where(np.isfinite(given) & (given > 0), given, S)
     touched = S > 0
     inv = 1.0 / np.where(touched, S, 1.0)
     scale = force * inv if force is not None else k  # pressure per interference, per sample

@@ -53,6 +53,9 @@ class Footprint:
             wear weights); None: 1.
         home: (m,) bool, the samples whose tool wear and sums count (the general stencil, on a
             chart: :func:`robotpolish.analysis.contact._charted`); None: all.
+        norm: (m,) each sample's ``∫ δ dA`` [m³] to scale by (NaN or 0: its own), the general
+            stencil's; None: their own. norm_kept: ``(array, index (m,))``: keep each sample's own
+            ``∫ δ dA`` in ``array[index]``; None: not kept.
     """
 
     P: np.ndarray
@@ -72,6 +75,8 @@ class Footprint:
     chunk: int
     speed: np.ndarray | None = None
     home: np.ndarray | None = None
+    norm: np.ndarray | None = None
+    norm_kept: tuple | None = None
 
 
 @dataclass(frozen=True)
