@@ -130,3 +130,29 @@ def test_charted_contact_equals_the_brute_force_accumulation(wraps):
     assert np.abs(cm.tool_wear - wear).max() <= 0.08 * wear.max()
     assert np.sum(cm.tool_wear) == pytest.approx(np.sum(wear), rel=0.01)
     assert cm.metrics["contact_time_s"] == pytest.approx(contact_time, rel=1e-9)
+
+
+def test_every_chart_scales_a_footprint_by_its_home_charts_integral(wraps, monkeypatch):
+    """A sample integrated beyond its home chart is given the ``∫ δ dA`` its home chart found, for
+    every chart in any order (none computes its own where the home chart saw the footprint)."""
+    import robotpolish.analysis.contact as contact
+
+    cell = wraps[1]
+    grid = surface_grid(cell)
+    kept, given = {}, []
+    inner = contact._fields
+
+    def recorded(sub, samples, tool, model, chunk, home=None, norms=(None, None)):
+        out = inner(sub, samples, tool, model, chunk, home, norms)
+        if norms[1] is not None:
+            kept["norm"] = norms[1][0]
+        if norms[0] is not None:
+            given.append(np.asarray(norms[0]))
+        return out
+
+    monkeypatch.setattr(contact, "_fields", recorded)
+    contact_map(ideal_motion(cell), grid, cell.tool, ContactModel.from_cell(cell))
+    seen = np.isfinite(kept["norm"])
+    assert seen.mean() > 0.99
+    others = np.concatenate(given)
+    assert len(others) > 100 and np.isfinite(others).mean() > 0.99

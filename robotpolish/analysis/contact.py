@@ -400,8 +400,8 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
     norm = np.full(len(P), np.nan)  # each sample's ∫ δ dA [m³] in its home chart
     sums, truncated, tool_wear, tool_edges = np.zeros(3), 0, None, None
     parts = []
-    for i, c in enumerate(grid.charts):
-        for first in (True, False):
+    for first in (True, False):  # every chart's home samples, then (their ∫ δ dA known) the others
+        for i, c in enumerate(grid.charts):
             sel = np.flatnonzero(home == i) if first else np.flatnonzero(near[i] & (home != i))
             ia, ib, ca, cb = _anchor_nodes(c.grid, P[sel], V[sel])
             f, tw, tool_edges, s, tr = _fields(c.grid, (P[sel], V[sel], dt[sel], ia, ib, ca, cb, speed[sel]), tool,
@@ -413,7 +413,7 @@ def _charted(grid: SurfaceGrid, P, V, dt, speed, tool, model: ContactModel, chun
                 truncated += tr
                 parts.append((c, sel, ia, ib, f))
             else:
-                parts[-1] = (*parts[-1][:4], tuple(a + b for a, b in zip(parts[-1][4], f)))
+                parts[i] = (*parts[i][:4], tuple(a + b for a, b in zip(parts[i][4], f)))
     steady_ = _charted_region(grid, parts, pass_index, steady, model, tool, R)
     for c, _, _, _, f in parts:
         block = (slice(c.row0, c.row0 + c.owned.shape[0]), slice(0, c.owned.shape[1]))
