@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from robotpolish.model.meshes import face_areas_normals
 from robotpolish.model.surfaces import barycentric_xy
 
 #: a chart takes the faces whose normals are within this angle of its direction [rad]
@@ -71,14 +72,6 @@ class ChartRays:
     tb: np.ndarray
 
 
-def _face_areas_normals(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Face areas (m,) [m²] and unit normals (m, 3) (0 on a degenerate face)."""
-    tri = V[F]
-    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n2 = np.linalg.norm(cr, axis=1)
-    return 0.5 * n2, cr / np.where(n2 > 0, n2, 1.0)[:, None]
-
-
 def chart_directions(normals: np.ndarray, areas: np.ndarray, seeds: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """The charts' directions (k, 3) and the chart owning each face (m,) (see the module docstring),
     from unit face normals (m, 3) and areas (m,) [m²]."""
@@ -122,14 +115,13 @@ def _chart_frame(n: np.ndarray, carrier: np.ndarray) -> np.ndarray:
 
 
 def chart_rays(surf, carrier: np.ndarray, h: float, reach: float) -> list[ChartRays]:
-    """The charts of the mesh surface ``surf`` (its ``V``, ``F`` and :meth:`hits`, part frame [m]):
+    """The charts of the mesh surface ``surf`` (its ``V``, ``F``, ``vertex_normals`` and :meth:`hits`, part frame [m]):
     ``carrier`` (3,) the carrier direction, ``h`` the grid step [m], ``reach`` [m] the margin of
     each chart beyond the faces it owns (the footprint's extent: the contact model sees it whole)."""
     V, F = np.asarray(surf.V, float), np.asarray(surf.F, np.int64)
-    areas, normals = _face_areas_normals(V, F)
-    if hasattr(surf, "vertex_normals") and len(F):  # the faces' normals as the surface winds them
-        vn = surf.vertex_normals[F].sum(axis=1)
-        normals = np.where((np.einsum("ij,ij->i", vn, normals) < 0)[:, None], -normals, normals)
+    areas, normals = face_areas_normals(V, F)
+    vn = surf.vertex_normals[F].sum(axis=1)  # the faces' normals turned the way the surface's are
+    normals = np.where((np.einsum("ij,ij->i", vn, normals) < 0)[:, None], -normals, normals)
     D, owner = chart_directions(normals, areas)
     centres = V[F].mean(axis=1)
     out = []

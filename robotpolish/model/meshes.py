@@ -251,12 +251,19 @@ def decimate(V: np.ndarray, F: np.ndarray, max_faces: int) -> tuple[np.ndarray, 
         cell *= 1.2
 
 
+def face_areas_normals(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) areas and (m, 3) unit normals of the faces ``F`` (m, 3) of the vertices ``V`` (n, 3), by
+    their winding (0 for a degenerate face)."""
+    tri = np.asarray(V, float)[np.asarray(F, np.int64)]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = np.linalg.norm(fn, axis=1, keepdims=True)
+    return 0.5 * n[:, 0], fn / np.maximum(n, 1e-300)
+
+
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """(m, 3) unit normals of the faces ``F`` (m, 3) of the vertices ``V`` (n, 3), by their winding
     (0 for a degenerate face)."""
-    tri = np.asarray(V, float)[np.asarray(F, np.int64)]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    return fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    return face_areas_normals(V, F)[1]
 
 
 def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
