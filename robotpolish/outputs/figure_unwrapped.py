@@ -35,11 +35,11 @@ strip and folds a wrap over itself. The unwrapped map is parameterised by the ca
 Each pixel (one grid step square) of a side's band is the surface point of the side's nearest pass
 at that arc length, ``δ`` across along ``V``; its value is that of the analysis grid's nearest node
 (the removal the analysis computed, nothing recomputed), where the node is within
-``0.75 (h + area / h)`` (``h`` the grid step, ``area`` the node's area: ``h² / |n · d|`` on a
-slope, ``d`` the direction the grid, or the node's chart, is seen along) and faces the same way (normals within 72°: never the other side of a
-blade); else the pixel is grey (not in the analysis grid: beyond the part, or a part of it the grid
-does not see). Nothing in the layout depends on the grid: a side the grid does not cover is a
-grey band.
+``0.75 (h + area / h)`` (``h`` the grid step, ``area`` the node's area: ``h² / |n · d|`` on a slope,
+``d`` the direction the grid, or the node's chart, is seen along) and faces the same way (normals
+within 72°: never the other side of a blade); else the pixel is grey (not in the analysis grid:
+beyond the part, or a part of it the grid does not see). Nothing in the layout depends on the
+grid: a side the grid does not cover is a grey band.
 
 Units: SI (m) inside; the figure in mm.
 """
