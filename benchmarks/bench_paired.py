@@ -1,13 +1,15 @@
 """Benchmark: two (or more) checkouts of robotpolish planning the same 100k-pose cell, paired.
 
 Each checkout makes its own cell with its own ``bench_curved.make_cell(folder, "cylinder", 100_000)``
-(the same scene), then the checkouts alternate A B B A ... (A B C C B A ... for three), each run a
-fresh interpreter ``python -c 'from robotpolish.cli import main; main(["plan", CELL, "-o", OUT])'``
-with ``CI=true``, timed inside (``plan``: the call, import included) and by this process (``cpu``:
-user + sys of the run and all its children, from ``wait4``). Prints every run, the medians and the
+(the same scene; ``--part plate``: ``bench_plan.make_cell(folder, 100_000)``, the trochoid plate),
+then the checkouts alternate A B B A ... (A B C C B A ... for three), each run a fresh interpreter
+``python -c 'from robotpolish.cli import main; main(["plan", CELL, "-o", OUT])'`` with ``CI=true``,
+timed inside (``plan``: the call, import included) and by this process (``cpu``: user + sys of the
+run and all its children, from ``wait4``). Prints every run, the medians and the
 per-pair ratios against the first checkout, with the load average before and after.
 
     python benchmarks/bench_paired.py --pairs 4 /path/to/checkout-A /path/to/checkout-B
+    python benchmarks/bench_paired.py --pairs 4 --part plate /path/to/checkout-A /path/to/checkout-B
 
 A checkout with a C extension (e.g. fe6bd7f's ``robotpolish/_ctext.c``) needs it built in place
 first (``python setup.py build_ext --inplace`` there). The machine may be shared: compare figures
@@ -25,17 +27,21 @@ import tempfile
 import time
 from pathlib import Path
 
-_MAKE = ("import pathlib, sys; sys.path[:0] = [{root!r}, {root!r} + '/benchmarks']; import bench_curved; "
-         "print(bench_curved.make_cell(pathlib.Path({folder!r}), 'cylinder', {poses}))")
+_MAKE = ("import pathlib, sys; sys.path[:0] = [{root!r}, {root!r} + '/benchmarks']; "
+         "import bench_curved, bench_plan; f = pathlib.Path({folder!r}); "
+         "print(bench_plan.make_cell(f, {poses}) if {part!r} == 'plate' "
+         "else bench_curved.make_cell(f, {part!r}, {poses}))")
 _RUN = ("import sys, time; t = time.perf_counter(); from robotpolish.cli import main\n"
         "try:\n    main(['plan', {cell!r}, '-o', {out!r}])\nexcept SystemExit:\n    pass\n"
         "print('PLAN', time.perf_counter() - t, file=sys.stderr)")
 
 
-def make_cell(root: Path, folder: Path, poses: int) -> str:
-    """The checkout ``root``'s own cylinder cell of about ``poses`` tool poses, in ``folder``."""
+def make_cell(root: Path, folder: Path, poses: int, part: str = "cylinder") -> str:
+    """The checkout ``root``'s own cell of about ``poses`` tool poses, in ``folder``: ``bench_curved``'s
+    ``part`` (``cylinder``, ``sphere``, ``knee2x``), or ``plate``, ``bench_plan.py``'s trochoid plate."""
     folder.mkdir(parents=True, exist_ok=True)
-    out = subprocess.run([sys.executable, "-c", _MAKE.format(root=str(root), folder=str(folder), poses=poses)],
+    code = _MAKE.format(root=str(root), folder=str(folder), poses=poses, part=part)
+    out = subprocess.run([sys.executable, "-c", code],
                          capture_output=True, text=True, cwd=root, env={**os.environ, "PYTHONPATH": str(root)},
                          check=True)
     return out.stdout.strip().splitlines()[-1]
@@ -60,10 +66,12 @@ def main() -> None:
     ap.add_argument("checkouts", nargs="+", type=Path)
     ap.add_argument("--pairs", type=int, default=4)
     ap.add_argument("--poses", type=int, default=100_000)
+    ap.add_argument("--part", default="cylinder", choices=["cylinder", "sphere", "knee2x", "plate"],
+                    help="bench_curved.py's part, or plate: bench_plan.py's trochoid plate (default: cylinder)")
     args = ap.parse_args()
     roots = [c.resolve() for c in args.checkouts]
     work = Path(tempfile.mkdtemp(prefix="bench_paired_"))
-    cells = {r: make_cell(r, work / f"cell{k}", args.poses) for k, r in enumerate(roots)}
+    cells = {r: make_cell(r, work / f"cell{k}", args.poses, args.part) for k, r in enumerate(roots)}
     order = [r for i in range(args.pairs) for r in (roots if i % 2 == 0 else roots[::-1])]
     res: dict[Path, list] = {r: [] for r in roots}
     print(f"load {os.getloadavg()}", flush=True)
