@@ -11,8 +11,8 @@ forward kinematics of a timed joint trajectory, so the same figures measure both
   of ``(U1, U2)`` over the steady state, beside the analytic ones.
 - :mod:`.contact`: the contact model (beyond the paper): elastic foundation contact of the
   abrasive cylinder on a grid of the real surface, Preston removal and the tool-wear profile.
-- :mod:`.summary`: :func:`analyse` (both models on one motion), :func:`advice` and the
-  comparison table.
+- :mod:`.summary`: :func:`analyse` (both models on one motion) and :func:`advice`.
+- :mod:`.table`: the comparison table of several analyses (``robotpolish compare``).
 
 The figures of an analysis are drawn by :mod:`robotpolish.outputs.figures`. Units: SI inside (m, s).
 """
@@ -29,7 +29,6 @@ from robotpolish.analysis.densities import (
 )
 from robotpolish.analysis.motion import PatternCoordinates, ToolMotion, pattern_coordinates
 from robotpolish.analysis.summary import (
-    COMPARE_COLUMNS,
     COVERING_CV_LIMIT,
     PROPORTIONALITY_LIMIT,
     STRIPE_LIMIT,
@@ -39,13 +38,12 @@ from robotpolish.analysis.summary import (
     advice,
     advise,
     analyse,
-    analysis_row,
-    compare_table,
     ideal_contact_map,
     ideal_motion,
     triangular_feeds,
     with_ideal,
 )
+from robotpolish.analysis.table import COMPARE_COLUMNS, analysis_row, compare_table
 
 __all__ = [
     "COMPARE_COLUMNS", "COVER_BINS_PER_FEED", "COVERING_CV_LIMIT", "IDEAL_TOLERANCE", "MARGIN",

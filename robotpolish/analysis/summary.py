@@ -8,6 +8,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 
@@ -119,7 +120,7 @@ def _steady_mask(motion, pass_index, U1, R, a, loops):
 
 def analyse(motion: ToolMotion, cell, geometries=None, contact: bool = True, grid: SurfaceGrid | None = None,
             model: ContactModel | None = None, margin: float = MARGIN, label: str = "",
-            ideal: "bool | ContactMap" = True, reference: ContactMap | None = None) -> Analysis:
+            ideal: "bool | ContactMap" = True, reference: "ContactMap | None | Literal[False]" = None) -> Analysis:
     """Kinematic densities and (optionally) the contact model of ``motion`` on ``cell``.
 
     Args:
@@ -131,7 +132,9 @@ def analyse(motion: ToolMotion, cell, geometries=None, contact: bool = True, gri
         ideal: also run the contact model on the paper's ideal motion (:func:`ideal_contact_map`) and
             give its figures beside the realized ones; or that contact map, computed elsewhere.
         reference: the even-wear reference of the tool form (:func:`even_wear_map`; default: the
-            ideal map of a Spade or Triangular cell, else computed here).
+            ideal map of a Spade or Triangular cell, else computed here); False: no tool form, nor
+            the ideal motion's figures beside the realized ones (the ideal map is kept), for
+            :func:`with_form` to add once the reference is made elsewhere.
     """
     t0 = time.perf_counter()
     geoms = pass_geometries(cell) if geometries is None else geometries
@@ -157,8 +160,9 @@ def analyse(motion: ToolMotion, cell, geometries=None, contact: bool = True, gri
         if reference is None:
             reference = cm_ideal if cm_ideal is not None and geoms[0].kind != "trochoid" else even_wear_map(
                 cell, grid, model, margin)
-        form = tool_form(cm, reference)
-        metrics.update(form.metrics)
+        if reference is not False:
+            form = tool_form(cm, reference)
+            metrics.update(form.metrics)
     # run-in and run-out of each pass: the carrier length before and after its steady range, where
     # fewer loops overlap than in steady state (the same for every pass of one loop count)
     runs = []
@@ -179,7 +183,26 @@ def analyse(motion: ToolMotion, cell, geometries=None, contact: bool = True, gri
         notes += (cov_note,)
     out = Analysis(g.kind, g.R, g.a, g.pitch, T, coords, kin, cm, metrics, label, None, float(g.corner), motion,
                    form, notes)
+    if reference is False:
+        return replace(out, ideal=cm_ideal)
     return with_ideal(out, cm_ideal) if cm_ideal is not None else out
+
+
+def with_form(analysis: Analysis, reference: ContactMap | None = None) -> Analysis:
+    """``analysis`` (made by :func:`analyse` with ``reference=False``) with the tool's worn form
+    against ``reference`` (:func:`even_wear_map`; None: the analysis's ideal map, a Spade or
+    Triangular cell's reference) and the ideal motion's figures beside its own: what
+    :func:`analyse` gives with that reference, its metrics in the same order."""
+    if analysis.contact is None:
+        return analysis
+    reference = analysis.ideal if reference is None else reference
+    if reference is None:
+        raise ValueError("with_form needs a reference: the analysis has no ideal contact map")
+    form = tool_form(analysis.contact, reference)
+    items = list(analysis.metrics.items())
+    cut = max(i for i, (k, _) in enumerate(items) if k in analysis.contact.metrics) + 1
+    out = replace(analysis, form=form, metrics={**dict(items[:cut]), **form.metrics, **dict(items[cut:])}, ideal=None)
+    return with_ideal(out, analysis.ideal) if analysis.ideal is not None else out
 
 
 def ideal_contact_map(cell, grid: SurfaceGrid | None = None, model: ContactModel | None = None,
@@ -226,62 +249,7 @@ def with_ideal(analysis: Analysis, cm_ideal: ContactMap) -> Analysis:
     return replace(analysis, metrics=metrics, ideal=cm_ideal)
 
 
-# =============================================================================== comparison and advice
-
-#: columns of :func:`compare_table`: (key, header, format, scale)
-COMPARE_COLUMNS = (
-    ("tool_form_cv", "tool form CV", "{:.3f}", 1.0),
-    ("cycle_time_s", "cycle [s]", "{:.1f}", 1.0),
-    ("time_proportionality_error", "u∝t err [%]", "{:.2f}", 100.0),
-    ("wear_outer_share", "outer 10 %", "{:.3f}", 1.0),
-    ("wear_cv", "wear CV (point)", "{:.3f}", 1.0),
-    ("coverage_cv", "cover CV", "{:.3f}", 1.0),
-    ("removal_cv", "removal CV", "{:.3f}", 1.0),
-    ("corner_radius_mm", "corner [mm]", "{:.2f}", 1.0),
-    ("min_loop_time_s", "min loop [s]", "{:.3f}", 1.0),
-)
-
-
-def compare_table(rows) -> str:
-    """A fixed-width text table, one row per variant (e.g. pattern x ideal/timed).
-
-    Args:
-        rows: iterable of mappings with a ``name`` (or ``pattern``) and any of the keys
-            ``tool_form_cv`` (the contact model's worn form, :mod:`.form`), ``cycle_time_s``,
-            ``time_proportionality_error`` (a fraction; shown in %), ``wear_cv`` (the paper's
-            point-contact density),
-            ``coverage_cv``, ``removal_cv``, ``wear_outer_share`` (time in the outer 10 % of the stroke),
-            ``corner_radius_mm`` (the widest axial rounding), ``min_loop_time_s`` (the minimum feasible
-            loop time). With several loop times per pattern this is the rounding–uniformity–cycle-time
-            table.
-            Missing or non-finite values print as ``-``.
-    """
-    rows = list(rows)
-    head = ["variant"] + [c[1] for c in COMPARE_COLUMNS]
-    body = []
-    for r in rows:
-        name = str(r.get("name", r.get("pattern", "?")))
-        cells = [name]
-        for key, _, fmt, scale in COMPARE_COLUMNS:
-            v = r.get(key)
-            ok = isinstance(v, (int, float, np.floating)) and np.isfinite(v)
-            cells.append(fmt.format(float(v) * scale) if ok else "-")
-        body.append(cells)
-    widths = [max(len(x[i]) for x in [head] + body) for i in range(len(head))]
-    line = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
-    out = [line(head), "  ".join("-" * w for w in widths)] + [line(b) for b in body]
-    return "\n".join(out)
-
-
-def analysis_row(analysis: Analysis, name: str | None = None, timing: dict | None = None) -> dict:
-    """A :func:`compare_table` row from an analysis and optional timing metrics
-    (``cycle_time_s``, ``time_proportionality_error``, ``min_loop_time_s``)."""
-    row: dict = {"name": name or (f"{analysis.pattern} {analysis.label}".strip())}
-    row.update({k: analysis.metrics.get(k) for k in ("tool_form_cv", "wear_outer_share", "wear_cv", "coverage_cv",
-                                                       "removal_cv")})
-    row.update(timing or {})
-    return row
-
+# =============================================================================== advice
 
 @dataclass(frozen=True)
 class Advice:
