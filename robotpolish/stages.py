@@ -11,6 +11,7 @@ import numpy as np
 
 from robotpolish.analysis import Analysis, ToolMotion, analyse, ideal_contact_map
 from robotpolish.analysis.rounding import estimated_rows, rounding_table
+from robotpolish.analysis.summary import even_wear_map, with_form
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import Cell
 from robotpolish.checks import Verification, verify
@@ -43,11 +44,27 @@ def program_formats(cell: Cell, cell_model: CellModel, formats) -> tuple:
 def _realized(motion: Motion, ideal) -> Analysis:
     """Wear and coverage of what the robot delivers: forward kinematics of the exported samples,
     in each pass's pattern frame, against the analytic densities and the contact model, with the
-    paper's ideal motion's contact map ``ideal`` beside it (without the rounding table and the
+    paper's ideal motion's contact map ``ideal`` kept beside it; without the tool form, which
+    :func:`_formed` adds once the even-wear reference is made (nor the rounding table and the
     shortest loop time: :func:`_joined`)."""
     traj = motion.trajectory
     tool = ToolMotion.from_poses(traj.t, motion.cell_model.tcp_poses(traj.q), traj.pass_index)
-    return analyse(tool, motion.cell, geometries=motion.toolpath.geometries, label="timed", ideal=ideal)
+    return analyse(tool, motion.cell, geometries=motion.toolpath.geometries, label="timed", ideal=ideal,
+                   reference=False)
+
+
+def _formed(contact: tuple, reference: tuple) -> tuple[Analysis, float]:
+    """The realized analysis (``(analysis, seconds)``, made without the tool form) with the form
+    against the even-wear reference (``(map or None, seconds)``: :func:`even_wear_reference`); its
+    seconds are the analysis's."""
+    return with_form(contact[0], reference[0]), contact[1]
+
+
+def even_wear_reference(cell: Cell):
+    """The tool form's even-wear reference (:func:`~robotpolish.analysis.summary.even_wear_map`) of a
+    trochoid cell, or None: a Spade or Triangular cell's is its ideal map, made anyway. It depends
+    on the cell alone, so it is made in a task of its own, beside the realized analysis."""
+    return even_wear_map(cell) if cell.pattern.type == "trochoid" else None
 
 
 def _rate_price(motion: Motion) -> tuple[list[dict], float]:
@@ -73,14 +90,17 @@ def _verify(motion: Motion) -> Verification:
 
 def plan_tasks(motion: Motion) -> dict[str, Task]:
     """The tasks of the plan's results: the checks and the program checks beside the analysis
-    (which needs the ideal motion's contact map, made beside the IK when there is a second core);
-    the analysis's rounding table and shortest loop time in a task of their own (``rounding``),
-    joined to the realized analysis here (``analysis``)."""
+    (``contact``: it needs the ideal motion's contact map, made beside the IK when there is a
+    second core; beside it a trochoid's even-wear reference, ``reference``, joined to it here as
+    the tool form: ``realized``); the analysis's rounding table and shortest loop time in a task of
+    their own (``rounding``), joined to the realized analysis here (``analysis``)."""
     return {
         "verification": Task(lambda: timed(_verify, motion), background=True),
         "programs": Task(lambda: timed(program_checks, motion), background=True),
         "ideal": Task(lambda: timed(ideal_contact_map, motion.cell)),
-        "realized": Task(lambda i: timed(_realized, motion, i[0]), ("ideal",)),
+        "contact": Task(lambda i: timed(_realized, motion, i[0]), ("ideal",)),
+        "reference": Task(lambda: timed(even_wear_reference, motion.cell), here=motion.cell.pattern.type != "trochoid"),
+        "realized": Task(_formed, ("contact", "reference"), here=True),
         "rounding": Task(lambda: timed(_rate_price, motion)),
         "analysis": Task(lambda a, r: _joined(motion, a, r), ("realized", "rounding"), here=True),
     }

@@ -27,12 +27,14 @@ from robotpolish.outputs.view import geometry_commands, removal_map, view_html
 from robotpolish.outputs.view_clearance import with_clearance
 from robotpolish.planning.motion import Motion
 from robotpolish.runtime.executors import Task, run_graph
+from robotpolish.runtime.heavy import pyplot
 
 #: the plan's results and the stage_seconds key of each
 PLAN_RESULTS = {"verification": "checks", "analysis": "analysis", "programs": "program_checks"}
 #: output tasks (and the values made beside the IK) and the stage_seconds key of each
 OUTPUT_STAGES = {"figures": "figures", "view": "view", "ideal": "ideal_contact_map", "scene": "scene",
-                 "csv": "csv_texts", "realized": "analysis"}
+                 "csv": "csv_texts", "contact": "analysis", "realized": "analysis", "reference": "even_wear_map",
+                 "pyplot": "pyplot"}
 
 
 def stage_key(task: str) -> str:
@@ -54,7 +56,8 @@ def joint_limits(motion: Motion) -> dict:
 
 
 def figures(motion: Motion, analysis) -> tuple[list[Figure], list[Figure]]:
-    """The analysis figures and the joint and rate figures, in one process (matplotlib imported once)."""
+    """The analysis figures and the joint and rate figures, in one process (matplotlib imported once:
+    the figures task's child inherits it from the process that runs the graph, :func:`output_tasks`)."""
     return analysis_figures(analysis, motion.toolpath), joint_figures(motion.trajectory, joint_limits(motion),
                                                      motion.cell.process.loop_time)
 
@@ -76,34 +79,18 @@ def view_page(motion: Motion, verification, geometry: list[dict] | None = None, 
 
 def output_tasks(motion: Motion) -> dict[str, Task]:
     """The tasks of the files; the longest chain (analysis, then figures) keeps its core, the rest
-    share the other one (``background``)."""
+    share the other one (``background``). matplotlib is imported here (``pyplot``), after the
+    other tasks ready to start have forked and while they run, so that the figures' child
+    inherits it instead of importing it on the longest chain."""
     return {
-        "figures": Task(lambda a: timed(figures, motion, a[0]), ("realized",)),
+        "figures": Task(lambda a, _: timed(figures, motion, a[0]), ("realized", "pyplot")),
         "csv": Task(lambda: timed(csv_texts, motion), background=True),
         "scene": Task(lambda: timed(geometry_commands, motion.cell_model), background=True),
         # drawn beside the checks with the realized analysis's removal map and without a collision
         # to mark; again when they find one
         "view": Task(lambda g, a: timed(view_page, motion, None, g[0], a[0]), ("scene", "realized"), background=True),
+        "pyplot": Task(lambda: timed(pyplot), here=True),  # last: the tasks above fork first
     }
-
-
-def _drawn(analyse: Task, draw: Task, needed: tuple) -> tuple:
-    """The realized analysis task's value and then the figures task's on it, in one process:
-    ``((analysis, figures), (seconds, seconds))``."""
-    a = analyse.fn(*needed)
-    figs = draw.fn(a)
-    return (a[0], figs[0]), (a[1], figs[1])
-
-
-def _realized_of(task: Task) -> Task:
-    """``task`` (which needs the realized analysis) taking it from the ``drawn`` task's value."""
-    at = task.needs.index("realized")
-
-    def fn(*values):
-        (a, _), (seconds, _) = values[at]
-        return task.fn(*values[:at], (a, seconds), *values[at + 1:])
-
-    return Task(fn, task.needs[:at] + ("drawn",) + task.needs[at + 1:], task.background, task.here)
 
 
 @dataclass
@@ -129,10 +116,6 @@ class _Writer:
 
     def done(self, name: str, value) -> None:
         value, seconds = value
-        if name == "drawn":  # the realized analysis and its figures, made in one process
-            (self.values["realized"], self.values["figures"]), (self.seconds["analysis"], self.seconds["figures"]) = \
-                value, seconds
-            name, value, seconds = "figures", self.values["figures"], self.seconds["figures"]
         self.n_done += 1
         if self.progress:
             self.progress(self.n_done, self.total)
@@ -210,10 +193,6 @@ def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], Plan
     out = Path(out)
     t0 = time.perf_counter()
     tasks = {**(plan_tasks or {}), **output_tasks(motion)}
-    if "realized" in tasks and "realized" not in known:  # one process: matplotlib and the analysis once
-        analyse, draw = tasks.pop("realized"), tasks.pop("figures")
-        tasks["drawn"] = Task(lambda *v: _drawn(analyse, draw, v), analyse.needs)
-        tasks = {n: _realized_of(t) if "realized" in t.needs else t for n, t in tasks.items()}
     with output_dir(out) as tmp:
         w = _Writer(tmp, motion, make_plan, formats, force, command, progress,
                     total=len([n for n in tasks if n not in known]))
