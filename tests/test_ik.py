@@ -251,7 +251,7 @@ def test_plate_fk_matches_every_pose(plate_solution):
     assert seen[-1] == (tp.n_poses, tp.n_poses)
     st = jp.stats()
     # placo on every 4th waypoint, then two Gauss-Newton steps reach every pose exactly: no re-solves
-    assert st["iterations_per_waypoint"] <= 2.5 and st["max_iterations"] <= ik.passes.NEWTON_STEPS
+    assert st["iterations_per_waypoint"] <= 2.5 and st["max_iterations"] <= ik.exact.NEWTON_STEPS
     assert st["max_position_error_m"] < 1e-10
     for pj in jp.passes:
         assert "elbow" in pj.branch and "spindle roll" in pj.branch

@@ -32,7 +32,6 @@ from robotpolish.planning.corners import (
     ProbeRequest,
     SolveRequest,
     corner_search,
-    rate_summary,
 )
 from robotpolish.planning.ik import (
     CellIK,
@@ -43,11 +42,12 @@ from robotpolish.planning.ik import (
     flange_off_axis,
     reach_report,
     resolve_pass,
+    resolved_joints,
     solve_pass,
     solve_toolpath,
 )
 from robotpolish.planning.patterns import corner_quarters, corner_widths
-from robotpolish.planning.timing import JointLimits, TimedProgram, time_program
+from robotpolish.planning.timing import JointLimits, TimedProgram, max_uniform_rate, pass_spline, time_program
 from robotpolish.planning.toolpath import Toolpath, build_toolpath
 from robotpolish.planning.trajectory import Segment, Station, Trajectory
 
@@ -534,6 +534,25 @@ def _rounded(toolpath: Toolpath, widths: list) -> Toolpath:
                    corner=max((g.largest_corner for g in geoms), default=0.0))
 
 
+def _widest_loop_time(motion: Motion, tp: Toolpath) -> float:
+    """The shortest loop time [s] at which every pass of ``tp`` (the motion's toolpath at other
+    corner blends) holds the rate: each pass solved again from the motion's joints, as
+    :func:`_solve_again` solves it (exact from the previous solution, else followed with placo),
+    without the figures of a plan's pass where the exact solve is taken."""
+    ik = CellIK(motion.cell_model, motion.ik_options)
+    old = motion.joint_path.passes
+    dt = motion.cell.process.loop_time / tp.samples_per_loop
+    worst = 0.0
+    for k, p in enumerate(tp.passes):
+        q = resolved_joints(ik, p, old[k])
+        if q is None:  # as _resolve_each: followed with placo from the previous pass's end
+            q = solve_pass(ik, p, dt=dt, samples_per_loop=tp.samples_per_loop,
+                           q_previous=old[k - 1].q[-1] if k else ik.home).q
+        rate = max_uniform_rate(pass_spline(np.asarray(p.u, float), q), motion.limits)
+        worst = max(worst, float(rate.min_feasible_loop_time_s))
+    return worst
+
+
 def shortest_loop_time(motion: Motion) -> float:
     """The shortest loop time [s] at which every pass holds the rate (``u`` proportional to time
     within the joint limits). The plan's own figure (``min_feasible_loop_time_s``) is at its corner
@@ -554,10 +573,7 @@ def shortest_loop_time(motion: Motion) -> float:
         w[q[(q > 0) & (q < 4 * g.loops)]] = MAX_CORNER  # as the search: not at the pass's ends
         widths.append(w)
     try:
-        tp = _rounded(motion.toolpath, widths)
-        ik = CellIK(motion.cell_model, motion.ik_options)
-        jp = _solve_again(ik, tp, motion.joint_path, None, cell.process.loop_time, None)
-        widest = rate_summary(jp, motion.limits, cell.process.loop_time).min_feasible_loop_time_s
+        widest = _widest_loop_time(motion, _rounded(motion.toolpath, widths))
     except (RobotpolishError, ValueError) as exc:  # no solve of the widest rounding: the plan's own figure
         log.info("shortest loop time: the widest corner rounding did not solve (%s)", exc)
         return own

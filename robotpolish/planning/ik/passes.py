@@ -5,9 +5,10 @@ world frame) becomes a joint configuration of the cell's robot. Each pass starts
 configuration chosen on purpose (:func:`~robotpolish.planning.ik.start.choose_start`) and placo follows it
 with warm-started, velocity-limited solves (:meth:`CellIK.follow`) on every
 ``IKOptions.follow_stride``-th waypoint; every waypoint is then solved exactly from the spline
-through those configurations, keeping placo's spindle roll (:func:`exact_poses`, Gauss-Newton on
-all waypoints at once), and checked by forward kinematics (Pinocchio's, or the vectorised kernel
-that checks itself against it). Where that misses, passes a joint limit or jumps, placo follows
+through those configurations, keeping placo's spindle roll
+(:func:`~robotpolish.planning.ik.exact.exact_poses`, Gauss-Newton on all waypoints at once), and
+checked by forward kinematics (Pinocchio's, or the vectorised kernel that checks itself against
+it). Where that misses, passes a joint limit or jumps, placo follows
 every waypoint, the result is checked with Pinocchio waypoint by waypoint and the misses are
 re-solved with more iterations (:meth:`CellIK.refine`). A pass solved again with other corner
 blends starts from its previous solution (:func:`resolve_pass`). Nothing raises on a miss: misses
@@ -24,8 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from robotpolish.planning.ik.exact import _exact_checked
 from robotpolish.planning.ik.geometry import normalize
-from robotpolish.planning.ik.reach import fk_errors, pass_figures
+from robotpolish.planning.ik.reach import continuity_events, fk_errors, pass_figures
 from robotpolish.planning.ik.solver import CellIK, IKOptions, Progress, follow_stride
 from robotpolish.planning.ik.start import StartHint, choose_start_and_hint
 
@@ -292,65 +294,30 @@ def _pass_start(ik: CellIK, pass_, q_previous, dt: float, samples_per_loop: int,
     return start, time.perf_counter() - t
 
 
-#: Gauss-Newton steps :func:`exact_poses` takes at most; each one squares the error
-NEWTON_STEPS = 4
-#: a Gauss-Newton step larger than this on any joint [rad] means the guess is not near: :func:`exact_poses` declines
-NEWTON_MAX_STEP = 0.2
-
-
-def exact_poses(cell_model, P: np.ndarray, A: np.ndarray, Q0: np.ndarray):
-    """Every waypoint's joints solved exactly from a nearby guess, by Gauss-Newton on all of them at
-    once: ``(Q (n, 6) [rad], steps)``, or None (other joint types, a singular Jacobian, a step over
-    :data:`NEWTON_MAX_STEP`).
-
-    Each waypoint's full pose is the target: the TCP position ``P`` and unit tool axis ``A`` (n, 3),
-    and the spindle roll of the guess ``Q0`` there (its tcp x axis, projected normal to the axis), so
-    the free rotation stays the guess's. The steps solve ``J dq = e`` with the tool Jacobians of
-    :meth:`~robotpolish.model.scene.CellModel.tcp_jacobians` (position error, and half the sum of the
-    axes' cross products for the rotation), at most :data:`NEWTON_STEPS`: each squares the error.
-    The result may still miss where the guess was poor: :func:`_exact_checked` checks it.
-    """
-    Q = np.array(Q0, dtype=float)
-    first = cell_model.tcp_jacobians(Q)
-    if first is None:
+def _exact_again(ik: CellIK, pass_, previous: PassJoints):
+    """``(P, A, exact)``: the pass's TCP positions and unit axes, and :func:`_exact_checked` from
+    ``previous``'s joints; None where the waypoint counts differ or it declines."""
+    P = np.ascontiguousarray(pass_.positions, dtype=float)
+    A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
+    if len(P) != len(previous.q):
         return None
-    p, R, J = first
-    X = R[:, :, 0] - np.sum(R[:, :, 0] * A, axis=1)[:, None] * A
-    X /= np.linalg.norm(X, axis=1)[:, None]
-    goal = np.stack([X, np.cross(A, X), A], axis=2)  # the wanted TCP rotations
-    steps = 0
-    for steps in range(NEWTON_STEPS + 1):
-        if steps:
-            p, R, J = cell_model.tcp_jacobians(Q)
-        e = np.concatenate([P - p, 0.5 * sum(np.cross(R[:, :, c], goal[:, :, c]) for c in range(3))], axis=1)
-        if np.abs(e).max() < 1e-12 or steps == NEWTON_STEPS:
-            break
-        try:
-            dq = np.linalg.solve(J, e[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            return None
-        if not np.all(np.isfinite(dq)) or np.abs(dq).max() > NEWTON_MAX_STEP:
-            return None
-        Q += dq
-    return Q, steps
+    exact = _exact_checked(ik, P, A, previous.q)
+    return None if exact is None else (P, A, exact)
 
 
-def _exact_checked(ik: CellIK, P: np.ndarray, A: np.ndarray, guess: np.ndarray):
-    """:func:`exact_poses` from ``guess``, checked: ``(Q, position errors [m], axis errors [rad], TCP
-    rotations, steps)``, or None where it declines, a waypoint misses the accuracy or a configuration
-    is past a joint limit. The accuracy check is :meth:`~robotpolish.model.scene.CellModel.tcp_poses` (the
-    FK kernel that checks itself against Pinocchio), not the solve's own figures."""
-    o = ik.options
-    exact = exact_poses(ik.cell_model, P, A, guess)
-    if exact is None:
+def _new_events(events: list[dict], previous: PassJoints) -> bool:
+    """Whether ``events`` has a kind of continuity event that ``previous`` has not."""
+    return bool({e["kind"] for e in events} - {e["kind"] for e in previous.events})
+
+
+def resolved_joints(ik: CellIK, pass_, previous: PassJoints) -> np.ndarray | None:
+    """The joints (n, 6) [rad] :func:`resolve_pass` gives ``pass_`` from ``previous``, or None
+    where it declines, without the figures it computes: what a loop time figure needs."""
+    again = _exact_again(ik, pass_, previous)
+    if again is None:
         return None
-    Q, steps = exact
-    T = ik.cell_model.tcp_poses(Q)
-    R = T[:, :3, :3]
-    pe, ae = fk_errors(T[:, :3, 3], R, P, A)
-    if pe.max() > o.tol_position or ae.max() > o.tol_axis or np.any(Q < ik.lower) or np.any(Q > ik.upper):
-        return None
-    return Q, pe, ae, R, steps
+    Q = again[2][0]
+    return None if _new_events(continuity_events(ik, Q, Q[0], previous.dt), previous) else Q
 
 
 def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
@@ -364,18 +331,14 @@ def resolve_pass(ik: CellIK, pass_, previous: PassJoints) -> PassJoints | None:
     elbow change) that ``previous`` does not have. The start's figures (branch, the candidates
     previewed, clearance, the search's time) are carried over from ``previous``: its start is kept.
     """
-    P = np.ascontiguousarray(pass_.positions, dtype=float)
-    A = np.ascontiguousarray(normalize(np.asarray(pass_.axes, dtype=float)))
-    if len(P) != len(previous.q):
-        return None
     t0 = time.perf_counter()
-    exact = _exact_checked(ik, P, A, previous.q)
-    if exact is None:
+    again = _exact_again(ik, pass_, previous)
+    if again is None:
         return None
-    Q, pe, ae, R, steps = exact
+    P, A, (Q, pe, ae, R, steps) = again
     t1 = time.perf_counter()
     figs = pass_figures(ik, Q, P, A, Q[0], previous.dt, pe, ae, R)
-    if {e["kind"] for e in figs["events"]} - {e["kind"] for e in previous.events}:
+    if _new_events(figs["events"], previous):
         return None
     t2 = time.perf_counter()
     return PassJoints(

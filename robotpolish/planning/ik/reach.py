@@ -58,6 +58,33 @@ def _sample_rows(n: int, every: int, extra: np.ndarray) -> np.ndarray:
     return np.unique(np.r_[np.arange(0, n, max(every, 1)), n - 1, np.asarray(extra, dtype=int)]).astype(int)
 
 
+def _continuity(ik: CellIK, Q, q0, dt) -> tuple[np.ndarray, list[dict]]:
+    """``(step ratios (n, 6), continuity events)`` of a solved pass (:func:`pass_figures`'): each
+    joint's step over its velocity limit times ``dt``, and the jumps (a ratio over the margin),
+    wrist flips and elbow changes, in waypoint order."""
+    dq = np.diff(np.vstack([q0, Q]), axis=0)
+    ratio = np.abs(dq) / (dt * ik.velocity) if dt > 0 else np.zeros_like(dq)
+    events = []
+    tol = 1e-6
+    names = ik.joint_names
+    for i, j in zip(*np.nonzero(ratio > ik.options.velocity_margin * (1 + tol) + tol)):
+        events.append({"kind": "jump", "index": int(i), "joint": names[j], "value": float(ratio[i, j])})
+    el = ik.elbow_signs(Q)
+    wr = np.sign(np.sin(Q[:, 4]))  # as in branch_indicators
+    for i in np.flatnonzero(wr[1:] * wr[:-1] < 0) + 1:
+        events.append({"kind": "wrist flip", "index": int(i), "joint": names[4], "value": float(Q[i, 4])})
+    for i in np.flatnonzero(el[1:] * el[:-1] < 0) + 1:
+        events.append({"kind": "elbow change", "index": int(i), "joint": names[2], "value": float(Q[i, 2])})
+    events.sort(key=lambda e: (e["index"], e["kind"]))
+    return ratio, events
+
+
+def continuity_events(ik: CellIK, Q, q0, dt) -> list[dict]:
+    """The continuity events :func:`pass_figures` gives a solved pass (``Q`` (n, 6) [rad] from
+    ``q0``, ``dt`` [s] between waypoints), without its other figures."""
+    return _continuity(ik, Q, q0, dt)[1]
+
+
 def pass_figures(ik: CellIK, Q, targets, A, q0, dt, pe, ae, R) -> dict:
     """Reach and continuity figures of a solved pass.
 
@@ -103,20 +130,7 @@ def pass_figures(ik: CellIK, Q, targets, A, q0, dt, pe, ae, R) -> dict:
     x = R[:, :, 0]
     x0 = project_normal(np.broadcast_to(x[0], x.shape), A)
     roll = np.unwrap(signed_angle(x0, x, A))
-    dq = np.diff(np.vstack([q0, Q]), axis=0)
-    ratio = np.abs(dq) / (dt * ik.velocity) if dt > 0 else np.zeros_like(dq)
-    events = []
-    tol = 1e-6
-    names = ik.joint_names
-    for i, j in zip(*np.nonzero(ratio > o.velocity_margin * (1 + tol) + tol)):
-        events.append({"kind": "jump", "index": int(i), "joint": names[j], "value": float(ratio[i, j])})
-    el = ik.elbow_signs(Q)
-    wr = np.sign(np.sin(Q[:, 4]))  # as in branch_indicators
-    for i in np.flatnonzero(wr[1:] * wr[:-1] < 0) + 1:
-        events.append({"kind": "wrist flip", "index": int(i), "joint": names[4], "value": float(Q[i, 4])})
-    for i in np.flatnonzero(el[1:] * el[:-1] < 0) + 1:
-        events.append({"kind": "elbow change", "index": int(i), "joint": names[2], "value": float(Q[i, 2])})
-    events.sort(key=lambda e: (e["index"], e["kind"]))
+    ratio, events = _continuity(ik, Q, q0, dt)
     reason = np.full(len(Q), "", dtype=object)
     if bad.any():  # every missed waypoint is a sampled row: its figures are exact
         ib = np.flatnonzero(bad)
