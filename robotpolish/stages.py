@@ -140,14 +140,15 @@ def plan_motion_checked(cell_or_path, *, pattern=None, loop_time=None, executor=
         check_formats(cell, cell_model.robot)
         work = check_work(cell, cell_model.robot, work_limits)
         check_pass_fits(cell, cell_model.robot, work["longest_pass_loops"])
-        check_reach_screen(cell, cell_model)  # a pose beyond the arm's reach: exit 1 before the IK
-        t_model = time.perf_counter() - t
         if executor is not None and executor.workers > 1:
             # imported here once (0.2 s) for the two children that draw with it: the scene's, forked
             # now, and the view's, forked from this process after the motion
             heavy.meshcat()
-            # on the second core while this one builds the toolpath and its half of the IK
+            # on the second core while this one screens the reach, builds the toolpath and solves
+            # its half of the IK (a screen that fails ends the child)
             early = executor.submit(_beside_ik, cell, cell_model)
+        check_reach_screen(cell, cell_model)  # a pose beyond the arm's reach: exit 1 before the IK
+        t_model = time.perf_counter() - t
         with one_blas_thread():  # as in every executor's calls: the same arithmetic, serial or forked
             motion = plan_motion(cell, cell_model=cell_model, progress=progress, executor=executor)
             motion = search_before_failing(motion, progress, executor)
