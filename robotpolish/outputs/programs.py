@@ -218,11 +218,36 @@ def program_info(motion: Motion, command: str, verified: bool | None) -> Program
     return replace(info, setup=program_setup(motion))
 
 
+def program_texts(motion: Motion, formats, command: str = "") -> dict:
+    """The files of the joint programs of ``formats`` (not the Cartesian ones, made from their
+    checks, nor the toolpath ones) that a plan without failures writes, ``{format: {file name:
+    text}}``: drawn while the checks run, written by :func:`write_programs` once they pass. A
+    format whose texts raise is left out: :func:`write_programs` meets it again and says so."""
+    info = program_info(motion, command, True)
+    out = {}
+    for fmt in formats:
+        if EXPORTERS[fmt].source == "toolpath" or cartesian(motion.cell, fmt):
+            continue
+        try:
+            out[fmt] = EXPORTERS[fmt].texts(motion.trajectory, motion.cell_model.robot, info)
+        except ExportError:
+            continue
+    return out
+
+
+def _program_files(fmt: str, pc: ProgramCheck | None, motion: Motion, info: ProgramInfo) -> dict[str, str]:
+    """The files of one robot program: the Cartesian program its check made, else the joint samples."""
+    if pc is not None and pc.program is not None:
+        return cartesian_texts(fmt, pc.program, motion, info)
+    return EXPORTERS[fmt].texts(motion.trajectory, motion.cell_model.robot, info)
+
+
 def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, failures, formats=None,
-                   force: bool = False, command: str = "") -> list[Path]:
+                   force: bool = False, command: str = "", drawn: dict | None = None) -> list[Path]:
     """Write the programs of ``formats`` (default: the cell's ``export.formats``) into ``out``:
     those :func:`left_out` does not leave out (a plan with ``failures`` writes only when forced,
-    marked UNVERIFIED). Returns the paths."""
+    marked UNVERIFIED). ``drawn``: :func:`program_texts` of the same plan, taken for the programs it
+    holds when there are no failures. Returns the paths."""
     out = Path(out)
     formats = formats or motion.cell.export.formats
     skipped = left_out(programs, formats, failures=failures, force=force)
@@ -238,11 +263,8 @@ def write_programs(motion: Motion, programs: dict[str, ProgramCheck], out, *, fa
             written += export_toolpath(fmt, toolpath, cell, replace(info, cycle_time=loops * cell.process.loop_time),
                                        out)
             continue
-        pc = programs.get(fmt)
-        if pc is not None and pc.program is not None:
-            files = cartesian_texts(fmt, pc.program, motion, info)
-        else:
-            files = e.texts(motion.trajectory, motion.cell_model.robot, info)
+        given = (drawn or {}).get(fmt) if not failures else None
+        files = given if given is not None else _program_files(fmt, programs.get(fmt), motion, info)
         written += write_all({out / name: text for name, text in files.items()})
     return written
 

@@ -21,7 +21,7 @@ from robotpolish.outputs.exporters.joint_csv import csv_text
 from robotpolish.outputs.figures import Figure, analysis_figures, joint_figures
 from robotpolish.outputs.folder import output_dir, toolpath_csv_text
 from robotpolish.outputs.plan_report import PlanResult, clearance_trace, collided_bodies, jsonable, markers
-from robotpolish.outputs.programs import write_programs
+from robotpolish.outputs.programs import program_texts, write_programs
 from robotpolish.outputs.report import write_report
 from robotpolish.outputs.view import geometry_commands, removal_map, view_html
 from robotpolish.outputs.view_clearance import with_clearance
@@ -34,7 +34,7 @@ PLAN_RESULTS = {"verification": "checks", "analysis": "analysis", "programs": "p
 #: output tasks (and the values made beside the IK) and the stage_seconds key of each
 OUTPUT_STAGES = {"figures": "figures", "view": "view", "ideal": "ideal_contact_map", "scene": "scene",
                  "csv": "csv_texts", "contact": "analysis", "realized": "analysis", "reference": "even_wear_map",
-                 "pyplot": "pyplot"}
+                 "pyplot": "pyplot", "texts": "program_texts"}
 
 
 def stage_key(task: str) -> str:
@@ -105,6 +105,7 @@ class _Writer:
     command: str
     progress: Callable | None
     total: int
+    drawn: bool = False  # the robot programs' texts come from the ``texts`` task
     values: dict = field(default_factory=dict)
     written: list = field(default_factory=list)
     seconds: dict = field(default_factory=dict)
@@ -145,12 +146,17 @@ class _Writer:
             self.view_written = True
 
     def programs(self) -> None:
-        """The programs, once the plan is known; here, while the children draw."""
+        """The programs, once the plan is known (and, where it has no failures, their texts drawn
+        beside the checks); here, while the children draw."""
         if self.plan is None or self.programs_written:
             return
+        failures = self.plan.failures
+        if self.drawn and not failures and "texts" not in self.values:
+            return  # written when the texts arrive
         self.programs_written = True
-        self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, failures=self.plan.failures,
-                                       formats=self.formats, force=self.force, command=self.command)
+        self.written += write_programs(self.motion, dict(self.plan.programs), self.tmp, failures=failures,
+                                       formats=self.formats, force=self.force, command=self.command,
+                                       drawn=self.values.get("texts"))
 
     def finish(self, t0: float, started: float | None = None) -> list[str]:
         """report.html with its figures, and report.json; returns the names of every file written."""
@@ -193,9 +199,11 @@ def write_outputs(motion: Motion, out, *, make_plan: Callable[[dict, dict], Plan
     out = Path(out)
     t0 = time.perf_counter()
     tasks = {**(plan_tasks or {}), **output_tasks(motion)}
+    if "programs" not in known:  # the joint programs drawn beside the checks, written once they pass
+        tasks["texts"] = Task(lambda: timed(program_texts, motion, formats, command), background=True)
     with output_dir(out) as tmp:
         w = _Writer(tmp, motion, make_plan, formats, force, command, progress,
-                    total=len([n for n in tasks if n not in known]))
+                    total=len([n for n in tasks if n not in known]), drawn="texts" in tasks)
         for name, value in known.items():  # what is known is written as if it had just been made
             w.values[name] = value[0]
         if all(k in known for k in PLAN_RESULTS):
