@@ -11,6 +11,10 @@ per-pair ratios against the first checkout, with the load average before and aft
     python benchmarks/bench_paired.py --pairs 4 /path/to/checkout-A /path/to/checkout-B
     python benchmarks/bench_paired.py --pairs 4 --part plate /path/to/checkout-A /path/to/checkout-B
 
+Each checkout's package is byte-compiled first (``python -m compileall``), as an installed
+package is: where ``PYTHONDONTWRITEBYTECODE`` is set (as on this project's VMs), every run would
+otherwise compile the whole package from source, which costs a larger package more.
+
 A checkout with a C extension (e.g. fe6bd7f's ``robotpolish/_ctext.c``) needs it built in place
 first (``python setup.py build_ext --inplace`` there). The machine may be shared: compare figures
 from one sitting only, CPU before wall time.
@@ -70,6 +74,9 @@ def main() -> None:
                     help="bench_curved.py's part, or plate: bench_plan.py's trochoid plate (default: cylinder)")
     args = ap.parse_args()
     roots = [c.resolve() for c in args.checkouts]
+    for r in roots:  # as installed: the package's bytecode cached
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(r / "robotpolish")], check=True,
+                       stdout=subprocess.DEVNULL)
     work = Path(tempfile.mkdtemp(prefix="bench_paired_"))
     cells = {r: make_cell(r, work / f"cell{k}", args.poses, args.part) for k, r in enumerate(roots)}
     order = [r for i in range(args.pairs) for r in (roots if i % 2 == 0 else roots[::-1])]
