@@ -27,14 +27,13 @@ from robotpolish.outputs.view import geometry_commands, removal_map, view_html
 from robotpolish.outputs.view_clearance import with_clearance
 from robotpolish.planning.motion import Motion
 from robotpolish.runtime.executors import Task, run_graph
-from robotpolish.runtime.heavy import pyplot
 
 #: the plan's results and the stage_seconds key of each
 PLAN_RESULTS = {"verification": "checks", "analysis": "analysis", "programs": "program_checks"}
 #: output tasks (and the values made beside the IK) and the stage_seconds key of each
 OUTPUT_STAGES = {"figures": "figures", "view": "view", "ideal": "ideal_contact_map", "scene": "scene",
                  "csv": "csv_texts", "contact": "analysis", "realized": "analysis", "reference": "even_wear_map",
-                 "pyplot": "pyplot", "texts": "program_texts"}
+                 "texts": "program_texts"}
 
 
 def stage_key(task: str) -> str:
@@ -56,8 +55,7 @@ def joint_limits(motion: Motion) -> dict:
 
 
 def figures(motion: Motion, analysis) -> tuple[list[Figure], list[Figure]]:
-    """The analysis figures and the joint and rate figures, in one process (matplotlib imported once:
-    the figures task's child inherits it from the process that runs the graph, :func:`output_tasks`)."""
+    """The analysis figures and the joint and rate figures, in one process (matplotlib imported once)."""
     return analysis_figures(analysis, motion.toolpath), joint_figures(motion.trajectory, joint_limits(motion),
                                                      motion.cell.process.loop_time)
 
@@ -79,17 +77,14 @@ def view_page(motion: Motion, verification, geometry: list[dict] | None = None, 
 
 def output_tasks(motion: Motion) -> dict[str, Task]:
     """The tasks of the files; the longest chain (analysis, then figures) keeps its core, the rest
-    share the other one (``background``). matplotlib is imported here (``pyplot``), after the
-    other tasks ready to start have forked and while they run, so that the figures' child
-    inherits it instead of importing it on the longest chain."""
+    share the other one (``background``)."""
     return {
-        "figures": Task(lambda a, _: timed(figures, motion, a[0]), ("realized", "pyplot")),
+        "figures": Task(lambda a: timed(figures, motion, a[0]), ("realized",)),
         "csv": Task(lambda: timed(csv_texts, motion), background=True),
         "scene": Task(lambda: timed(geometry_commands, motion.cell_model), background=True),
         # drawn beside the checks with the realized analysis's removal map and without a collision
         # to mark; again when they find one
         "view": Task(lambda g, a: timed(view_page, motion, None, g[0], a[0]), ("scene", "realized"), background=True),
-        "pyplot": Task(lambda: timed(pyplot), here=True),  # last: the tasks above fork first
     }
 
 
