@@ -40,7 +40,8 @@ from robotpolish.outputs.programs import (
 from robotpolish.outputs.write import view_page, write_outputs, write_plan, write_report_page
 from robotpolish.planning.budget import WorkLimits
 from robotpolish.planning.motion import Motion, shortest_loop_time
-from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor, can_fork, run_graph
+from robotpolish.runtime.executors import ForkingExecutor, SerialExecutor, can_fork
+from robotpolish.runtime.graph import run_graph
 from robotpolish.stages import plan_motion_checked, plan_tasks, program_formats, task_seconds
 
 log = logging.getLogger(__name__)

@@ -28,7 +28,8 @@ from robotpolish.planning.motion import Motion, plan_motion, shortest_loop_time
 from robotpolish.planning.search import search_before_failing
 from robotpolish.planning.toolpath import build_toolpath
 from robotpolish.runtime import heavy
-from robotpolish.runtime.executors import Task, one_blas_thread
+from robotpolish.runtime.executors import one_blas_thread
+from robotpolish.runtime.graph import Task
 
 
 def program_formats(cell: Cell, cell_model: CellModel, formats) -> tuple:

@@ -3,7 +3,9 @@ one interface; the task graph runs each task once its inputs exist."""
 
 import concurrent.futures as cf
 import os
+import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -12,16 +14,14 @@ import pytest
 from robotpolish.errors import CellError, RobotpolishError
 from robotpolish.runtime import heavy
 from robotpolish.runtime.executors import (
-    BACKGROUND_NICE,
     ForkingExecutor,
     RayExecutor,
     SerialExecutor,
-    Task,
     can_fork,
     make_executor,
     map_unordered,
-    run_graph,
 )
+from robotpolish.runtime.graph import BACKGROUND_NICE, Task, run_graph
 
 
 def _ray_installed() -> str | None:
@@ -124,6 +124,50 @@ def test_cancel_stops_a_forked_call_and_shutdown_refuses_more():
             f.result()
     with pytest.raises(RuntimeError, match="after shutdown"):
         ex.submit(os.getpid)
+
+
+def _big_value(n: int) -> bytes:
+    return b"x" * n  # far more than a pipe holds: the child blocks until its parent reads
+
+
+class _Stop(BaseException):
+    pass
+
+
+def _raise_stop(signum, frame):
+    raise _Stop()
+
+
+@pytest.mark.skipif(not can_fork(), reason="no fork or one core here")
+def test_a_call_cancelled_as_it_forks_ends_under_the_parents_sigterm_handler():
+    """The command line's SIGTERM handler (raise where the program is) is inherited by a fork; a
+    cancel sent while the child has not yet replaced it, or once the child writes a value nobody
+    will read, must still end the child (the plan's reach screen failing right after the early
+    child forked hung here)."""
+    seconds: list[float] = []
+
+    def cancels(ex):
+        for _ in range(20):
+            f = ex.submit(_big_value, 4_000_000)
+            t = time.perf_counter()
+            assert f.cancel() and f.cancelled() and not f._proc.is_alive()
+            seconds.append(time.perf_counter() - t)
+            g = ex.submit(_big_value, 4_000_000)
+            time.sleep(0.2)  # the child is blocked writing its value
+            t = time.perf_counter()
+            assert g.cancel() and not g._proc.is_alive()
+            seconds.append(time.perf_counter() - t)
+
+    previous = signal.signal(signal.SIGTERM, _raise_stop)
+    try:
+        with ForkingExecutor() as ex:
+            worker = threading.Thread(target=cancels, args=(ex,), daemon=True)
+            worker.start()
+            worker.join(120)  # a cancel that hangs fails here, not the whole suite
+            assert not worker.is_alive(), f"a cancel hung after {len(seconds)} cancels"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert len(seconds) == 40 and max(seconds) < 4, seconds
 
 
 def test_make_executor_names_and_refuses(monkeypatch):

@@ -1,7 +1,7 @@
 """Writing a plan: everything ``robotpolish plan -o OUT`` writes, into a temporary folder beside
 ``OUT`` that replaces it whole when complete (:func:`~robotpolish.outputs.folder.output_dir`).
 
-The work is a declarative graph of tasks (:func:`~robotpolish.runtime.executors.run_graph`): each
+The work is a declarative graph of tasks (:func:`~robotpolish.runtime.graph.run_graph`): each
 computes a value from the plan (figures, page texts, CSV texts, ...) wherever the executor runs it,
 and this process alone writes the files, as each value arrives. The same graph can also compute the
 plan's own results (checks, analysis, program checks: ``plan_tasks``), so that the command line
@@ -26,7 +26,7 @@ from robotpolish.outputs.report import write_report
 from robotpolish.outputs.view import geometry_commands, removal_map, view_html
 from robotpolish.outputs.view_clearance import with_clearance
 from robotpolish.planning.motion import Motion
-from robotpolish.runtime.executors import Task, run_graph
+from robotpolish.runtime.graph import Task, run_graph
 
 #: the plan's results and the stage_seconds key of each
 PLAN_RESULTS = {"verification": "checks", "analysis": "analysis", "programs": "program_checks"}

@@ -22,7 +22,8 @@ process per core, and BLAS threads on top of them only compete for the cores.
 
 The futures of a forked call or a Ray task are collected when asked for (no thread waits for
 them): :func:`wait_first` and :func:`map_unordered` wait on any executor's futures.
-:func:`run_graph` runs a small dependency graph of named tasks on an executor.
+:func:`robotpolish.runtime.graph.run_graph` runs a small dependency graph of named tasks on an
+executor.
 """
 
 from __future__ import annotations
@@ -40,7 +41,6 @@ import signal
 import socket
 import time
 import weakref
-from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import Any, Callable, Iterable, Iterator, TypeVar
 
@@ -212,8 +212,11 @@ def _die_with_parent(parent: int) -> None:
 
 def _child(conn, fn, args, kwargs, parent):
     # SIGTERM ends a child at once: the parent's handler (raise where the program is) inherited by
-    # fork would have it report an error down a pipe nobody reads any more, and block there
+    # fork would have it report an error down a pipe nobody reads any more, and block there. It
+    # came blocked from the fork (:class:`_Forked`): one sent before this line is delivered now,
+    # to the default action, not lost between the two handlers
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
     _die_with_parent(parent)
     # the objects inherited from the parent are left out of this child's garbage collections: a
     # full collection would walk (and write to, so copy) every page of the parent's heap
@@ -230,6 +233,10 @@ def _child(conn, fn, args, kwargs, parent):
         conn.close()
 
 
+#: how long a cancelled child is given to end on SIGTERM before SIGKILL [s]
+CANCEL_WAIT = 5.0
+
+
 class _Forked(_Collected):
     """A call running in a forked child; its value comes back down a pipe."""
 
@@ -237,7 +244,12 @@ class _Forked(_Collected):
         super().__init__()
         parent, child = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=_child, args=(child, fn, args, kwargs, os.getpid()), daemon=True)
-        self._proc.start()
+        # the child starts with SIGTERM blocked, until it has the default action (:func:`_child`)
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        try:
+            self._proc.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         child.close()
         self._conn = parent
 
@@ -265,8 +277,12 @@ class _Forked(_Collected):
 
     def cancel(self) -> bool:
         if not super(_Collected, self).done() and self._proc.is_alive():
+            self._conn.close()  # a child writing its value meets a closed pipe, not a reader that never comes
             self._proc.terminate()
-            self._proc.join()
+            self._proc.join(CANCEL_WAIT)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join()
         return super().cancel()
 
 
@@ -525,73 +541,3 @@ def make_executor(engine: str = "auto", address: str | None = None, say: Say | N
                 from None
         say('engine: Ray is not installed (pip install -e ".[sweep]"): running serially in this process')
         return SerialExecutor()
-
-
-# --------------------------------------------------------------------------- task graphs
-
-
-#: the niceness of a background task's child process (:class:`Task`)
-BACKGROUND_NICE = 10
-
-
-def _in_background(fn: Callable) -> Callable:
-    """``fn`` that lowers its process's priority first, when it runs in a child of this process
-    (a forked call; not here, not in a Ray worker, which other calls reuse)."""
-    parent = os.getpid()
-
-    def run(*args):
-        if os.getpid() != parent and os.getppid() == parent:
-            os.nice(BACKGROUND_NICE)
-        return fn(*args)
-
-    return run
-
-
-@dataclass(frozen=True)
-class Task:
-    """A node of :func:`run_graph`: ``fn(*[value of each name in needs])``.
-
-    ``background``: in a child process, run below the others' priority (the longest chain of
-    tasks keeps a core, the others share what is left). ``here``: run in this process, whatever the
-    executor (a cheap join of values made elsewhere, which would otherwise travel to a child and back)."""
-
-    fn: Callable
-    needs: tuple[str, ...] = ()
-    background: bool = False
-    here: bool = False
-
-
-def run_graph(tasks: dict[str, Task], executor, done: dict[str, Any] | None = None,
-              on_done: Callable[[str, Any], None] | None = None) -> dict[str, Any]:
-    """Run ``tasks`` on ``executor``, each once the values it needs exist; returns every value.
-
-    Args:
-        done: values already known (their tasks do not run).
-        on_done: called here as ``on_done(name, value)`` as each task ends (progress, writing).
-    """
-    values = dict(done or {})
-    pending = {n: t for n, t in tasks.items() if n not in values}
-    running: dict[str, Future] = {}
-
-    def start_ready():
-        for n in [n for n, t in pending.items() if all(d in values for d in t.needs)]:
-            t = pending.pop(n)
-            where = SerialExecutor() if t.here else executor
-            running[n] = where.submit(_in_background(t.fn) if t.background else t.fn, *[values[d] for d in t.needs])
-
-    try:
-        start_ready()
-        while running:
-            first = wait_first(running.values())
-            n = next(name for name, f in running.items() if f is first)
-            values[n] = running.pop(n).result()
-            start_ready()  # what waited for this value starts before on_done does its own work
-            if on_done is not None:
-                on_done(n, values[n])
-        if pending:
-            raise ValueError(f"tasks {sorted(pending)} need values nothing makes")
-    except BaseException:
-        for c in running.values():
-            c.cancel()
-        raise
-    return values
