@@ -23,6 +23,7 @@ from robotpolish.analysis import (
     surface_grid,
 )
 from robotpolish.analysis.region import stripe_ratio
+from robotpolish.analysis.summary import even_wear_map, with_form
 from robotpolish.cell.parse import load_cell
 from robotpolish.cell.spec import SurfaceSpec
 from robotpolish.outputs.figures import analysis_figures, compare_figure
@@ -314,6 +315,29 @@ def test_flat_plate_line_contact_patterns_barely_differ_in_tool_form():
         assert a.metrics["tool_form_cv"] < 0.03
         assert a.metrics["footprint_length_mm"] > 2e3 * a.R and "line contact" in a.notes[0]
     assert out["trochoid"].metrics["wear_cv"] > 0.2  # the point-contact model would say otherwise
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
+
+@pytest.mark.parametrize("pattern", ["trochoid", "spade"])
+def test_the_tool_form_joined_later_is_the_one_analyse_gives(pattern):
+    """The plan makes the realized contact map and a trochoid's even-wear reference in tasks of
+    their own (``analyse(reference=False)``, then ``with_form``): the same metrics, in the same
+    order, and the same form as :func:`analyse` in one go."""
+    cell = load_cell(CELLS / "plate.yaml", {"carrier.passes": 2, "pattern.samples_per_loop": 32}).with_pattern(pattern)
+    motion, geoms = _ideal(cell)
+    whole = analyse(motion, cell, geoms)
+    part = analyse(motion, cell, geoms, reference=False)
+    assert part.form is None and part.ideal is not None
+    assert "tool_form_cv" not in part.metrics and "tool_form_cv_ideal" not in part.metrics
+    joined = with_form(part, even_wear_map(cell) if pattern == "trochoid" else None)
+    keys = [k for k in whole.metrics if k != "analysis_time_s"]
+    assert [k for k in joined.metrics if k != "analysis_time_s"] == keys
+    assert [k for k in keys if not _same(joined.metrics[k], whole.metrics[k])] == []
+    assert np.array_equal(joined.form.reference, whole.form.reference)
+    assert np.array_equal(joined.form.used, whole.form.used)
 
 
 def test_triangular_covering_condition_is_named_with_the_nearest_feed(knee_analyses):
