@@ -10,6 +10,11 @@ per-pair ratios against the first checkout, with the load average before and aft
 
     python benchmarks/bench_paired.py --pairs 4 /path/to/checkout-A /path/to/checkout-B
     python benchmarks/bench_paired.py --pairs 4 --part plate /path/to/checkout-A /path/to/checkout-B
+    python benchmarks/bench_paired.py --pairs 4 --part plate --concurrent A B   # cpu of plans run at once
+
+``--concurrent`` starts every checkout's plan of a round at the same moment: on a VM whose speed
+drifts within minutes, both then run at the same speed, and their cpu (not their wall time, which
+the other plan's work lengthens) is comparable pair by pair.
 
 Each checkout's package is byte-compiled first (``python -m compileall``), as an installed
 package is: where ``PYTHONDONTWRITEBYTECODE`` is set (as on this project's VMs), every run would
@@ -51,18 +56,27 @@ def make_cell(root: Path, folder: Path, poses: int, part: str = "cylinder") -> s
     return out.stdout.strip().splitlines()[-1]
 
 
-def run(root: Path, cell: str, out: Path) -> tuple[float, float, float]:
-    """One plan of ``cell`` by the checkout ``root``: (wall [s], plan [s], cpu [s])."""
-    t = time.perf_counter()
+def start(root: Path, cell: str, out: Path) -> tuple[subprocess.Popen, float]:
+    """A plan of ``cell`` by the checkout ``root``, started: (the process, when)."""
     p = subprocess.Popen([sys.executable, "-c", _RUN.format(cell=cell, out=str(out))], cwd=root,
                          env={**os.environ, "PYTHONPATH": str(root), "CI": "true"},
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return p, time.perf_counter()
+
+
+def finish(p: subprocess.Popen, t: float) -> tuple[float, float, float]:
+    """A started plan's (wall [s], plan [s], cpu [s]), once it ends."""
     assert p.stderr is not None
     err = p.stderr.read()
     _, _, usage = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t
     plan = float([line for line in err.splitlines() if line.startswith("PLAN")][-1].split()[1])
     return wall, plan, usage.ru_utime + usage.ru_stime
+
+
+def run(root: Path, cell: str, out: Path) -> tuple[float, float, float]:
+    """One plan of ``cell`` by the checkout ``root``: (wall [s], plan [s], cpu [s])."""
+    return finish(*start(root, cell, out))
 
 
 def main() -> None:
@@ -72,6 +86,8 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=100_000)
     ap.add_argument("--part", default="cylinder", choices=["cylinder", "sphere", "knee2x", "plate"],
                     help="bench_curved.py's part, or plate: bench_plan.py's trochoid plate (default: cylinder)")
+    ap.add_argument("--concurrent", action="store_true",
+                    help="each round, every checkout's plan at the same time: compare cpu, not wall")
     args = ap.parse_args()
     roots = [c.resolve() for c in args.checkouts]
     for r in roots:  # as installed: the package's bytecode cached
@@ -82,10 +98,13 @@ def main() -> None:
     order = [r for i in range(args.pairs) for r in (roots if i % 2 == 0 else roots[::-1])]
     res: dict[Path, list] = {r: [] for r in roots}
     print(f"load {os.getloadavg()}", flush=True)
-    for r in order:
-        w, p, c = run(r, cells[r], work / f"out{roots.index(r)}")
-        res[r].append((w, p, c))
-        print(f"{r.name:12s} wall {w:6.2f} plan {p:6.2f} cpu {c:6.2f} load {os.getloadavg()[0]:.1f}", flush=True)
+    rounds = [[r] for r in order] if not args.concurrent else [roots] * args.pairs
+    for group in rounds:
+        started = [(r, start(r, cells[r], work / f"out{roots.index(r)}")) for r in group]
+        for r, (proc, t) in started:
+            w, p, c = finish(proc, t)
+            res[r].append((w, p, c))
+            print(f"{r.name:12s} wall {w:6.2f} plan {p:6.2f} cpu {c:6.2f} load {os.getloadavg()[0]:.1f}", flush=True)
     for r in roots:
         print(f"{r.name}: median plan {statistics.median(x[1] for x in res[r]):.2f} s, "
               f"cpu {statistics.median(x[2] for x in res[r]):.2f} s")
