@@ -229,7 +229,7 @@ def program_texts(motion: Motion, formats, command: str = "") -> dict:
         if EXPORTERS[fmt].source == "toolpath" or cartesian(motion.cell, fmt):
             continue
         try:
-            out[fmt] = EXPORTERS[fmt].texts(motion.trajectory, motion.cell_model.robot, info)
+            out[fmt] = _program_files(fmt, None, motion, info)
         except ExportError:
             continue
     return out
